@@ -1,0 +1,282 @@
+"""
+Batched NumPy core of the simultaneous-arrival task (Wang, Everett and How 2019, "Experimental Setup").
+
+All state is batched over envs so that one ``step`` advances every env with a fixed number of NumPy calls
+(no Python loop over envs or agents): the Gymnasium, PettingZoo and SB3 ``VecEnv`` views are thin adapters
+of :class:`ArrivalCore`.
+
+Timing within a step (the physical and verbal actions of step t are chosen together):
+
+1. every agent moves 0.04 along the axis its physical action names (no momentum, no walls);
+2. the communicate actions are spent from the team budget (:func:`deliver_messages`);
+3. the reward is computed on the moved positions;
+4. the observation of t+1 is built: a delivered message is the sender's position *after* its move (as in the
+   authors' code, where the message is read from the new state), so every field of an observation refers to
+   the same instant; the budget field is read *after* this step's messages.
+"""
+
+from collections.abc import Sequence
+from functools import cache
+
+import numpy as np
+
+OBSERVABILITIES = ("partial", "full")
+REWARDS = ("paper", "original")
+STEP_SIZE = 0.04
+N_PHYSICAL = 5
+N_VERBAL = 2
+NO_MESSAGE = -1.0
+# Physical actions: 0 none, 1 +x, 2 -x, 3 +y, 4 -y; each moves exactly STEP_SIZE along one axis.
+_MOVE_X = STEP_SIZE * np.array([0.0, 1.0, -1.0, 0.0, 0.0])
+_MOVE_Y = STEP_SIZE * np.array([0.0, 0.0, 0.0, 1.0, -1.0])
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def check_arrival_args(
+    n_envs: int, n_agents: int, observability: str, comm_budget: int | None, max_steps: int, reward: str
+) -> None:
+    """
+    Reject a configuration early, naming the argument, since a bad value would otherwise surface as a shape
+    error deep inside ``step``.
+
+    :raises ValueError: if any argument is outside its allowed values
+    """
+    if not _is_int(n_envs) or n_envs < 1:
+        raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+    if not _is_int(n_agents) or n_agents < 2:
+        raise ValueError(f"n_agents must be an int >= 2 (arrival needs a team), got {n_agents!r}")
+    if observability not in OBSERVABILITIES:
+        raise ValueError(f"observability must be one of {OBSERVABILITIES}, got {observability!r}")
+    if comm_budget is not None and (not _is_int(comm_budget) or comm_budget < 0):
+        raise ValueError(f"comm_budget must be an int >= 0 or None (unlimited), got {comm_budget!r}")
+    if not _is_int(max_steps) or max_steps < 1:
+        raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
+    if reward not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+
+
+def check_actions(actions: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """
+    Return ``actions`` as an array after checking shape, dtype and range, because NumPy indexing would
+    silently wrap negative physical actions and truncate floats.
+
+    :param actions: integer array ``[..., [physical, verbal]]``
+    :param shape: the expected shape
+    :raises ValueError: if the shape, dtype or a value is wrong
+    """
+    actions = np.asarray(actions)
+    if actions.shape != shape or not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(
+            f"actions must be an integer array of shape {shape} = (n_envs, n_agents, [physical, verbal]), "
+            f"got {actions.dtype} of shape {actions.shape}"
+        )
+    physical, verbal = actions[..., 0], actions[..., 1]
+    if actions.min() < 0 or physical.max() >= N_PHYSICAL or verbal.max() >= N_VERBAL:
+        raise ValueError(
+            f"physical actions must be in [0, {N_PHYSICAL}) and verbal actions in [0, {N_VERBAL}), "
+            f"got physical from {physical.min()} to {physical.max()} "
+            f"and verbal from {verbal.min()} to {verbal.max()}"
+        )
+    return actions
+
+
+@cache
+def _inclusive_count(n_agents: int) -> np.ndarray:
+    """Upper-triangular ones: ``wants @ this`` counts senders up to each agent (np.cumsum is slower here)."""
+    return np.triu(np.ones((n_agents, n_agents), dtype=np.int64))
+
+
+def deliver_messages(wants: np.ndarray, remaining: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The budget rule, in one place: which of this step's communicate actions the team's shared budget allows.
+
+    One communicate action by one agent is one message, delivered to every teammate. Budgets are counted in
+    whole messages, so a team never sends more than its budget and never drifts as a float would. When fewer
+    messages remain than agents want to send, the lowest agent indices send first (deterministic).
+
+    :param wants: bool ``(n_envs, n_agents)``, the agents that chose to communicate
+    :param remaining: int ``(n_envs,)`` messages left, or None for an unlimited budget
+    :return: bool ``(n_envs, n_agents)`` of delivered messages and int ``(n_envs,)`` of how many were sent
+    """
+    senders_so_far = wants @ _inclusive_count(wants.shape[1])
+    if remaining is None:
+        return wants, senders_so_far[:, -1]
+    sent = wants & (senders_so_far <= remaining[:, None])
+    return sent, np.minimum(senders_so_far[:, -1], remaining)
+
+
+class ArrivalCore:
+    """
+    The simultaneous-arrival task for ``n_envs`` independent teams, stepped together.
+
+    State is stored feature-major, one contiguous row of length ``n_envs`` per number, because NumPy is
+    several times faster on long rows than on the short agent and coordinate axes; an observation is then a
+    single gather of rows. ``positions`` ``(n_envs, n_agents, 2)`` and ``goal`` ``(n_envs, 2)`` are writable
+    views of those rows, ``sent`` ``(n_envs, n_agents)`` marks the messages delivered in the last step. State
+    arrays change in place; what ``step`` returns is fresh. Call ``reset`` before the first ``step``.
+
+    :param n_envs: number of independent envs
+    :param n_agents: agents per team (the paper uses 2)
+    :param observability: ``"partial"`` (a teammate's position is seen only in the step it communicates) or
+        ``"full"`` (always seen); the budget is spent the same way in both
+    :param comm_budget: messages the team may send per episode, 0 for none, None for unlimited
+    :param max_steps: episode length; episodes are truncated, never terminated
+    :param reward: ``"paper"`` (Euclidean, as in the paper's equation) or ``"original"`` (the authors' code:
+        squared distances to the goal plus twice the pairwise term)
+    """
+
+    def __init__(
+        self,
+        n_envs: int,
+        n_agents: int = 2,
+        observability: str = "partial",
+        comm_budget: int | None = 20,
+        max_steps: int = 100,
+        reward: str = "paper",
+    ) -> None:
+        check_arrival_args(n_envs, n_agents, observability, comm_budget, max_steps, reward)
+        self.n_envs = n_envs
+        self.n_agents = n_agents
+        self.observability = observability
+        self.comm_budget = comm_budget
+        self.max_steps = max_steps
+        self.reward = reward
+        self.obs_dim = 5 + 2 * (n_agents - 1)
+
+        # Rows: agents' x, agents' y, goal x, goal y, messages' x, messages' y (an agent's message row holds
+        # its position when delivered, else NO_MESSAGE), budget fraction.
+        m = n_agents
+        self._x, self._y = slice(0, m), slice(m, 2 * m)
+        self._goal_x, self._goal_y = 2 * m, 2 * m + 1
+        self._messages = slice(2 * m + 2, 4 * m + 2)
+        self._budget = 4 * m + 2
+        self._state = np.zeros((4 * m + 3, n_envs))
+        self.positions = self._state[: 2 * m].reshape(2, m, n_envs).transpose(2, 1, 0)
+        self.goal = self._state[self._goal_x : self._goal_y + 1].T
+        self.sent = np.zeros((n_envs, m), dtype=bool)
+
+        # Agent i observes [x_i, y_i, goal, one (x, y) slot per teammate j != i in index order, budget].
+        slots = self._messages.start if observability == "partial" else 0
+        self._obs_rows = np.array(
+            [
+                [i, m + i, self._goal_x, self._goal_y]
+                + [row for j in range(m) if j != i for row in (slots + j, slots + m + j)]
+                + [self._budget]
+                for i in range(m)
+            ]
+        ).ravel()
+        self._pairs = np.triu_indices(m, k=1)
+
+        self.rngs = [np.random.default_rng() for _ in range(n_envs)]
+        self.remaining = None if comm_budget is None else np.zeros(n_envs, dtype=np.int64)
+        self.messages_sent = np.zeros(n_envs, dtype=np.int64)
+        self.steps = np.zeros(n_envs, dtype=np.int64)
+
+    def reset(
+        self,
+        env_indices: Sequence[int] | np.ndarray | None = None,
+        seeds: int | Sequence[int | None] | None = None,
+    ) -> np.ndarray:
+        """
+        Start new episodes in ``env_indices`` (all envs by default) and return the observation of every env.
+
+        Each env draws from its own ``np.random.Generator``, so env k seeded s replays the same episodes
+        whatever ``n_envs`` is. Generators cannot be drawn from in one batch, hence the one loop over envs,
+        paid once per episode rather than per step.
+
+        :param env_indices: envs to reset
+        :param seeds: None (keep each env's generator), an int s (env k gets s + k, as SB3's ``VecEnv.seed``),
+            or one int or None per env in ``env_indices``
+        :return: float32 ``(n_envs, n_agents, obs_dim)``
+        """
+        indices = np.arange(self.n_envs) if env_indices is None else np.asarray(env_indices, dtype=np.intp)
+        if seeds is None:
+            seeds = [None] * len(indices)
+        elif _is_int(seeds):
+            seeds = [seeds + k for k in indices.tolist()]
+        elif len(seeds) != len(indices):
+            raise ValueError(f"seeds must hold one entry per reset env ({len(indices)}), got {len(seeds)}")
+        # Row 0 is the goal, rows 1.. the agents: the authors' code also drew the landmark first.
+        starts = np.empty((len(indices), self.n_agents + 1, 2))
+        for row, (k, seed) in enumerate(zip(indices.tolist(), seeds)):
+            if seed is not None:
+                self.rngs[k] = np.random.default_rng(seed)
+            starts[row] = self.rngs[k].uniform(-1.0, 1.0, size=(self.n_agents + 1, 2))
+        self.goal[indices] = starts[:, 0]
+        self.positions[indices] = starts[:, 1:]
+        self.sent[indices] = False
+        self._state[self._messages, indices] = NO_MESSAGE
+        self.messages_sent[indices] = 0
+        self.steps[indices] = 0
+        if self.remaining is not None:
+            self.remaining[indices] = self.comm_budget
+        self._state[self._budget] = self.budget_fraction()
+        return self.observe()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """
+        Advance every env by one step.
+
+        :param actions: int ``(n_envs, n_agents, 2)``: physical in [0, 5), verbal in [0, 2) (1 = communicate)
+        :return: observation float32 ``(n_envs, n_agents, obs_dim)``, team reward float32 ``(n_envs,)``,
+            truncated bool ``(n_envs,)`` and metrics ``(n_envs,)``: ``team_dist`` and ``team_diff`` (the
+            paper's Euclidean terms whatever ``reward`` is, so curves match the paper's columns),
+            ``budget_left`` (fraction) and ``messages_sent`` (this episode)
+        """
+        actions = check_actions(actions, (self.n_envs, self.n_agents, 2))
+        state = self._state
+        physical = actions[..., 0].T
+        state[self._x] += _MOVE_X.take(physical)
+        state[self._y] += _MOVE_Y.take(physical)
+
+        self.sent, n_sent = deliver_messages(actions[..., 1] == 1, self.remaining)
+        self.messages_sent += n_sent
+        if self.remaining is not None:
+            self.remaining -= n_sent
+        moved = state[: 2 * self.n_agents].reshape(2, self.n_agents, self.n_envs)
+        messages = np.where(self.sent.T, moved, NO_MESSAGE)
+        state[self._messages] = messages.reshape(2 * self.n_agents, self.n_envs)
+        budget_left = self.budget_fraction()
+        state[self._budget] = budget_left
+        self.steps += 1
+
+        dx = state[self._x] - state[self._goal_x]
+        dy = state[self._y] - state[self._goal_y]
+        squared = dx * dx + dy * dy
+        distances = np.sqrt(squared)
+        team_dist = distances.sum(axis=0)
+        first, second = self._pairs
+        team_diff = np.abs(distances[first] - distances[second]).sum(axis=0)
+        cost = team_dist + team_diff if self.reward == "paper" else squared.sum(axis=0) + 2.0 * team_diff
+        metrics = {
+            "team_dist": team_dist,
+            "team_diff": team_diff,
+            "budget_left": budget_left,
+            "messages_sent": self.messages_sent.copy(),
+        }
+        return self.observe(), (-cost).astype(np.float32), self.steps >= self.max_steps, metrics
+
+    def budget_fraction(self) -> np.ndarray:
+        """
+        Remaining messages over the episode's budget, 1.0 at reset: the paper's observed budget ``b``.
+
+        A zero budget reads 0.0 (the paper: "no communication allowed, the budget is set to 0.0") and an
+        unlimited one always 1.0.
+        """
+        if self.remaining is None:
+            return np.ones(self.n_envs)
+        return self.remaining / max(self.comm_budget, 1)
+
+    def observe(self) -> np.ndarray:
+        """
+        Every agent's observation ``[own x, own y, goal x, goal y, one (x, y) slot per teammate, budget]``.
+
+        :return: float32 ``(n_envs, n_agents, obs_dim)``
+        """
+        rows = self._state[self._obs_rows]
+        return np.ascontiguousarray(rows.T, dtype=np.float32).reshape(
+            self.n_envs, self.n_agents, self.obs_dim
+        )
