@@ -1,0 +1,24 @@
+"""sb3-rmaddpg: R-MADDPG and MADDPG for Stable-Baselines3, and the simultaneous-arrival task.
+
+Importing the package registers ``sb3_rmaddpg/SimultaneousArrival-v0`` with Gymnasium.
+"""
+
+from pathlib import Path
+
+from sb3_rmaddpg.common.vec_env import ParallelEnvToGym, make_multiagent_vec_env
+from sb3_rmaddpg.envs import make_arrival_vec_env, register_envs
+from sb3_rmaddpg.rmaddpg import MADDPG, RecurrentMADDPG
+
+__version__ = (Path(__file__).parent / "version.txt").read_text().strip()
+
+register_envs()
+
+__all__ = [
+    "MADDPG",
+    "ParallelEnvToGym",
+    "RecurrentMADDPG",
+    "__version__",
+    "make_arrival_vec_env",
+    "make_multiagent_vec_env",
+    "register_envs",
+]

@@ -1,0 +1,1 @@
+"""Pieces shared by the multi-agent algorithms: env adapters, buffers, networks, action codecs."""

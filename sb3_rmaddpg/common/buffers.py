@@ -1,0 +1,177 @@
+"""Replay of whole episodes or fixed-length sequences for recurrent multi-agent learners.
+
+Steps are stored flat, one row per step and env, exactly as SB3's ``ReplayBuffer`` does; sequences
+are cut and padded only when a batch is sampled, so memory grows with what is stored, never with
+padding. A sequence never crosses an episode boundary: steps after the episode's end (or past the
+newest stored step) are padding with ``mask == 0``.
+"""
+
+from typing import Literal
+
+import numpy as np
+import torch as th
+
+from sb3_rmaddpg.common.type_aliases import LSTMState, RecurrentSequenceSamples, RNNStates
+
+HiddenStateMode = Literal["stored", "zero"]
+
+
+class RecurrentSequenceBuffer:
+    """Ring buffer of multi-agent steps, sampled as sequences.
+
+    :param buffer_size: steps kept in all (split evenly over the envs)
+    :param n_envs: number of parallel envs that add one step each per ``add``
+    :param obs_dim: width of the agents' flattened observations side by side
+    :param action_dim: width of the agents' critic action encodings side by side
+    :param n_agents: number of agents (width of the reward)
+    :param actor_state_size: LSTM width of the actors (0 when not recurrent)
+    :param critic_state_size: LSTM width of the critics (0 when not recurrent)
+    :param sequence_length: steps per sampled sequence after burn-in; ``None`` samples whole
+        episodes (from their first step, padded to the longest one in the batch)
+    :param hidden_state: recurrent state at a sequence's start: ``"stored"`` (the state the
+        networks had when the step was collected, as the paper) or ``"zero"``. Whole episodes
+        always start from zeros, so states are stored only when ``sequence_length`` is set.
+    :param burn_in: leading steps of each sequence that only warm the recurrent state (R2D2)
+    :param device: where sampled tensors go
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        n_envs: int,
+        obs_dim: int,
+        action_dim: int,
+        n_agents: int,
+        actor_state_size: int = 0,
+        critic_state_size: int = 0,
+        sequence_length: int | None = None,
+        hidden_state: HiddenStateMode = "stored",
+        burn_in: int = 0,
+        device: th.device | str = "cpu",
+    ) -> None:
+        if hidden_state not in ("stored", "zero"):
+            raise ValueError(f"hidden_state must be 'stored' or 'zero', got {hidden_state!r}")
+        if sequence_length is not None and sequence_length < 1:
+            raise ValueError(f"sequence_length must be None (whole episodes) or >= 1, got {sequence_length}")
+        if burn_in < 0:
+            raise ValueError(f"burn_in must be >= 0, got {burn_in}")
+        self.buffer_size = max(buffer_size // n_envs, 1)
+        self.n_envs, self.n_agents = n_envs, n_agents
+        self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
+        self.device = th.device(device)
+        self.pos, self.full = 0, False
+        shape = (self.buffer_size, n_envs)
+        self.observations = np.zeros((*shape, obs_dim), dtype=np.float32)
+        self.next_observations = np.zeros((*shape, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((*shape, action_dim), dtype=np.float32)
+        self.rewards = np.zeros((*shape, n_agents), dtype=np.float32)
+        self.terminated = np.zeros(shape, dtype=bool)
+        self.episode_end = np.zeros(shape, dtype=bool)
+        self.episode_start = np.zeros(shape, dtype=bool)
+        store = sequence_length is not None and hidden_state == "stored"
+        self.actor_state_size = actor_state_size
+        self.critic_state_size = critic_state_size
+        # (h, c) side by side per agent; zero-width when nothing needs storing
+        self.actor_states = np.zeros(
+            (*shape, 2, n_agents, actor_state_size if store else 0), dtype=np.float32
+        )
+        self.critic_states = np.zeros(
+            (*shape, 2, n_agents, critic_state_size if store else 0), dtype=np.float32
+        )
+        self._episode_length = np.zeros(n_envs, dtype=np.int64)
+        self.max_episode_length = 1
+
+    @property
+    def stores_states(self) -> bool:
+        """Whether ``add`` needs the networks' recurrent states."""
+        return self.actor_states.shape[-1] + self.critic_states.shape[-1] > 0
+
+    def size(self) -> int:
+        """Number of stored steps per env."""
+        return self.buffer_size if self.full else self.pos
+
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        episode_end: np.ndarray,
+        episode_start: np.ndarray,
+        states: RNNStates | None = None,
+    ) -> None:
+        """Store one step of every env (arrays shaped ``(n_envs, ...)``; states ``(n_agents, n_envs, H)``)."""
+        p = self.pos
+        self.observations[p] = obs
+        self.next_observations[p] = next_obs
+        self.actions[p] = actions
+        self.rewards[p] = rewards
+        self.terminated[p] = terminated
+        self.episode_end[p] = episode_end
+        self.episode_start[p] = episode_start
+        if states is not None and self.stores_states:
+            for storage, state in ((self.actor_states, states.actor), (self.critic_states, states.critic)):
+                if storage.shape[-1]:
+                    storage[p] = np.stack([s.cpu().numpy() for s in state]).transpose(2, 0, 1, 3)
+        self._episode_length = np.where(episode_start, 1, self._episode_length + 1)
+        self.max_episode_length = max(self.max_episode_length, int(self._episode_length.max()))
+        self.pos = (p + 1) % self.buffer_size
+        self.full = self.full or self.pos == 0
+
+    def _starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Row and env of each sequence's first step, drawn uniformly."""
+        if self.sequence_length is None:
+            candidates = np.flatnonzero(self.episode_start[: self.size()])
+            if len(candidates) == 0:
+                raise RuntimeError("The buffer holds no episode start yet; add steps before sampling")
+            flat = candidates[np.random.randint(0, len(candidates), size=batch_size)]
+        else:
+            flat = np.random.randint(0, self.size() * self.n_envs, size=batch_size)
+        return np.divmod(flat, self.n_envs)
+
+    def sample(self, batch_size: int) -> RecurrentSequenceSamples:
+        """``batch_size`` sequences (drawn with replacement) of ``burn_in + sequence_length`` steps, or whole
+        episodes."""
+        if self.size() == 0:
+            raise RuntimeError("Cannot sample from an empty buffer")
+        rows, envs = self._starts(batch_size)
+        steps = (
+            self.max_episode_length if self.sequence_length is None else self.burn_in + self.sequence_length
+        )
+        offsets = np.arange(steps)
+        index = (rows[:, None] + offsets) % self.buffer_size
+        env_index = envs[:, None]
+        # Steps stored after the start, in ring order; the newest step is at pos - 1.
+        available = (self.pos - rows - 1) % self.buffer_size + 1 if self.full else self.pos - rows
+        ended_before = (
+            np.cumsum(self.episode_end[index, env_index], axis=1) - self.episode_end[index, env_index]
+        )
+        mask = (offsets < available[:, None]) & (ended_before == 0)
+        steps = int(mask.sum(axis=1).max())  # trim padding common to the whole batch
+        index, mask = index[:, :steps], mask[:, :steps]
+        states = RNNStates(
+            self._start_state(self.actor_states, rows, envs, self.actor_state_size, batch_size),
+            self._start_state(self.critic_states, rows, envs, self.critic_state_size, batch_size),
+        )
+        return RecurrentSequenceSamples(
+            observations=self.to_torch(self.observations[index, env_index]),
+            actions=self.to_torch(self.actions[index, env_index]),
+            next_observations=self.to_torch(self.next_observations[index, env_index]),
+            rewards=self.to_torch(self.rewards[index, env_index]),
+            dones=self.to_torch(self.terminated[index, env_index].astype(np.float32)),
+            mask=self.to_torch(mask.astype(np.float32)),
+            states=states,
+        )
+
+    def _start_state(
+        self, storage: np.ndarray, rows: np.ndarray, envs: np.ndarray, size: int, batch_size: int
+    ) -> LSTMState:
+        if storage.shape[-1] == 0:  # zero-state mode, whole episodes, or a non-recurrent net
+            zeros = th.zeros(self.n_agents, batch_size, size, device=self.device)
+            return zeros, zeros.clone()
+        state = self.to_torch(storage[rows, envs].transpose(1, 2, 0, 3))  # (2, n_agents, batch, H)
+        return state[0], state[1]
+
+    def to_torch(self, array: np.ndarray) -> th.Tensor:
+        return th.as_tensor(array, device=self.device)

@@ -1,0 +1,104 @@
+"""Action codecs: how an actor's raw outputs become env actions and the critic's action input.
+
+Discrete and MultiDiscrete spaces use the Gumbel-softmax relaxation (one relaxed categorical per
+sub-action, as the original MADDPG code): the soft sample feeds the critic, a hard sample (or the
+argmax when deterministic) goes to the env. Box spaces use a deterministic tanh actor with Gaussian
+exploration noise, as DDPG. Either way the replay buffer stores the *critic encoding* of the action
+actually taken (one-hot for categorical parts, [-1, 1]-scaled for boxes), so the critic is trained on
+what happened.
+"""
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+
+
+class ActionCodec(ABC):
+    """Maps actor outputs (``logits``) of one agent's action space to actions."""
+
+    #: Width of the actor's output.
+    logits_dim: int
+    #: Width of the action as the critic sees it.
+    critic_dim: int
+
+    @abstractmethod
+    def soft_sample(self, logits: th.Tensor) -> th.Tensor:
+        """A differentiable action (critic encoding) for the policy gradient and the targets."""
+
+    @abstractmethod
+    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+        """The action to execute, as ``(env_action, critic_encoding)``."""
+
+    @abstractmethod
+    def to_env(self, env_action: np.ndarray) -> np.ndarray:
+        """Turn the output of :meth:`act` into the action space's own values."""
+
+
+class CategoricalCodec(ActionCodec):
+    """Discrete or MultiDiscrete spaces through Gumbel-softmax."""
+
+    def __init__(self, space: spaces.Discrete | spaces.MultiDiscrete, temperature: float = 1.0) -> None:
+        if temperature <= 0:
+            raise ValueError(f"gumbel_temperature must be > 0, got {temperature}")
+        self.scalar = isinstance(space, spaces.Discrete)
+        self.nvec = [int(space.n)] if self.scalar else [int(n) for n in np.asarray(space.nvec).ravel()]
+        self.start = np.asarray(space.start).ravel()
+        self.shape = space.shape
+        self.temperature = temperature
+        self.logits_dim = self.critic_dim = sum(self.nvec)
+
+    def soft_sample(self, logits: th.Tensor) -> th.Tensor:
+        parts = logits.split(self.nvec, dim=-1)
+        return th.cat([F.gumbel_softmax(part, tau=self.temperature) for part in parts], dim=-1)
+
+    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+        parts = logits.split(self.nvec, dim=-1)
+        if deterministic:
+            choices = [part.argmax(dim=-1) for part in parts]
+        else:  # argmax of Gumbel-perturbed logits is an exact categorical sample
+            choices = [th.distributions.Categorical(logits=part).sample() for part in parts]
+        encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
+        return th.stack(choices, dim=-1), encoding
+
+    def to_env(self, env_action: np.ndarray) -> np.ndarray:
+        action = env_action + self.start
+        return action.reshape(*action.shape[:-1], *self.shape)
+
+
+class TanhCodec(ActionCodec):
+    """Box spaces through a deterministic tanh actor with Gaussian exploration noise."""
+
+    def __init__(self, space: spaces.Box, noise_std: float = 0.1) -> None:
+        if not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
+            raise ValueError(f"Box action spaces need finite bounds, got {space}")
+        self.low, self.high = space.low.ravel(), space.high.ravel()
+        self.shape = space.shape
+        self.noise_std = noise_std
+        self.logits_dim = self.critic_dim = int(np.prod(space.shape))
+
+    def soft_sample(self, logits: th.Tensor) -> th.Tensor:
+        return th.tanh(logits)
+
+    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+        action = th.tanh(logits)
+        if not deterministic and self.noise_std > 0:
+            action = (action + self.noise_std * th.randn_like(action)).clamp(-1.0, 1.0)
+        return action, action
+
+    def to_env(self, env_action: np.ndarray) -> np.ndarray:
+        action = self.low + 0.5 * (env_action + 1.0) * (self.high - self.low)
+        return action.reshape(*action.shape[:-1], *self.shape).astype(np.float32)
+
+
+def make_codec(space: spaces.Space, gumbel_temperature: float = 1.0, noise_std: float = 0.1) -> ActionCodec:
+    """The codec for one agent's action space; other spaces raise a ValueError naming them."""
+    if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
+        return CategoricalCodec(space, gumbel_temperature)
+    if isinstance(space, spaces.Box):
+        return TanhCodec(space, noise_std)
+    raise ValueError(
+        f"Unsupported action space {space}: each agent's action space must be Discrete, MultiDiscrete or Box"
+    )

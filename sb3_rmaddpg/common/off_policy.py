@@ -1,0 +1,360 @@
+"""MultiAgentOffPolicyAlgorithm: SB3's off-policy machinery for teams of agents with recurrent state.
+
+It subclasses SB3's ``OffPolicyAlgorithm`` (not only ``BaseAlgorithm``) so that ``learn()``,
+``train_freq``/``gradient_steps``/``learning_starts``, callbacks, the logger, the progress bar,
+``save``/``load`` and ``save_replay_buffer`` are SB3's own code. What it adds is only what a team
+needs: envs adapted at the boundary (:mod:`sb3_rmaddpg.common.vec_env`), a rollout loop that carries
+and resets the actors' and critics' recurrent state per env, a sequence replay buffer, per-episode
+means of the env's numeric ``info`` metrics, ``predict`` with ``state``/``episode_start`` as
+sb3-contrib's RecurrentPPO, and saves that never leave a half-written file. Subclasses implement
+``train()`` only.
+"""
+
+import io
+import os
+import pathlib
+from collections import deque
+from typing import Any, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
+from sb3_rmaddpg.common.type_aliases import RNNStates
+from sb3_rmaddpg.common.vec_env import RESERVED_INFO_KEYS, make_multiagent_vec_env
+
+SelfMultiAgentOffPolicyAlgorithm = TypeVar(
+    "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
+)
+
+
+class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
+    """Base class for centralised-critic multi-agent learners (MADDPG, R-MADDPG, ...).
+
+    :param env: an env id, a Gymnasium env with joint spaces, a PettingZoo ``ParallelEnv``, a
+        callable making either, or an SB3 ``VecEnv`` (e.g. ``make_arrival_vec_env``)
+    :param sequence_length: steps per replayed sequence; ``None`` replays whole episodes
+    :param hidden_state: ``"stored"`` or ``"zero"`` recurrent state at a sequence's start
+    :param burn_in: leading steps of each sequence that only warm the recurrent state
+    :param n_envs: copies of the env to run side by side (env id or callable only)
+    :param vec_env_cls: ``DummyVecEnv`` (default) or ``SubprocVecEnv`` for those copies
+    :param env_kwargs: keyword arguments for the env id or callable
+    """
+
+    replay_buffer: RecurrentSequenceBuffer
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: GymEnv | str | Any | None,
+        learning_rate: float | Schedule,
+        buffer_size: int,
+        learning_starts: int,
+        batch_size: int,
+        tau: float,
+        gamma: float,
+        train_freq: int | tuple[int, str],
+        gradient_steps: int,
+        sequence_length: int | None = None,
+        hidden_state: HiddenStateMode = "stored",
+        burn_in: int = 0,
+        n_envs: int = 1,
+        vec_env_cls: type[VecEnv] | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        device: th.device | str = "auto",
+        monitor_wrapper: bool = True,
+        seed: int | None = None,
+        _init_setup_model: bool = True,
+    ) -> None:
+        if isinstance(policy, str):
+            if policy not in self.policy_aliases:
+                raise ValueError(f"Unknown policy {policy!r}; choose one of {sorted(self.policy_aliases)}")
+            policy = self.policy_aliases[policy]
+        if env is not None:
+            env = make_multiagent_vec_env(
+                env, n_envs, seed, vec_env_cls, env_kwargs, monitor_wrapper=monitor_wrapper
+            )
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            monitor_wrapper=monitor_wrapper,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.Dict),
+        )
+        self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
+        self._rnn_states: RNNStates | None = None
+        self._metric_sums: dict[str, np.ndarray] = {}
+        self._metric_steps = np.zeros(0)
+        self.ep_metric_buffer: dict[str, deque] = {}
+        if _init_setup_model:
+            self._setup_model()
+
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """Adapt any supported multi-agent env (also on ``load`` and ``set_env``), then SB3's checks."""
+        venv = make_multiagent_vec_env(env, monitor_wrapper=monitor_wrapper)
+        return BaseAlgorithm._wrap_env(venv, verbose, monitor_wrapper)
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        ).to(self.device)
+        self.replay_buffer = RecurrentSequenceBuffer(
+            self.buffer_size,
+            self.n_envs,
+            obs_dim=self.policy.obs_dim,
+            action_dim=self.policy.action_dim,
+            n_agents=self.policy.joint.n_agents,
+            actor_state_size=self.policy.actor_state_size,
+            critic_state_size=self.policy.critic_state_size,
+            sequence_length=self.sequence_length,
+            hidden_state=self.hidden_state,
+            burn_in=self.burn_in,
+            device=self.device,
+        )
+        self._convert_train_freq()
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_rnn_states", "_metric_sums", "_metric_steps"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        total_timesteps, callback = super()._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if reset_num_timesteps or self._rnn_states is None:
+            self._rnn_states = self.policy.initial_state(self.n_envs)
+        return total_timesteps, callback
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: RecurrentSequenceBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """SB3's rollout loop, carrying recurrent state and storing it where the buffer needs it.
+
+        The policy acts from the first step (its own sampling explores, as the original code);
+        ``learning_starts`` only delays training.
+        """
+        self.policy.set_training_mode(False)
+        joint = self.policy.joint
+        num_collected_steps, num_collected_episodes = 0, 0
+        callback.on_rollout_start()
+        continue_training = True
+        while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
+            obs = joint.flatten_obs(self._last_obs)
+            starts = th.as_tensor(self._last_episode_starts, device=self.device)
+            states = RNNStates(*(self.policy.reset_state(state, starts) for state in self._rnn_states))
+            with th.no_grad():
+                obs_tensor = th.as_tensor(obs, device=self.device)
+                actions, encoding, actor_state = self.policy.act(
+                    obs_tensor, states.actor, deterministic=False
+                )
+                critic_state = states.critic
+                if replay_buffer.critic_states.shape[-1]:  # stored critic states: step the critic too
+                    _, critic_state = self.policy.q_values(
+                        obs_tensor.unsqueeze(1), encoding.unsqueeze(1), states.critic
+                    )
+            new_obs, rewards, dones, infos = env.step(joint.to_env_actions(actions))
+            self.num_timesteps += env.num_envs
+            num_collected_steps += 1
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return RolloutReturn(
+                    num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
+                )
+
+            self._update_info_buffer(infos, dones)
+            self._update_info_metrics(infos, dones)
+            truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
+            replay_buffer.add(
+                obs,
+                joint.next_observations(joint.flatten_obs(new_obs), dones, infos),
+                encoding.cpu().numpy(),
+                joint.agent_rewards(rewards, infos),
+                terminated=dones & ~truncated,
+                episode_end=dones,
+                episode_start=self._last_episode_starts,
+                states=states,
+            )
+            self._rnn_states = RNNStates(actor_state, critic_state)
+            self._last_obs, self._last_episode_starts = new_obs, dones
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            self._on_step()
+            for _ in np.flatnonzero(dones):
+                num_collected_episodes += 1
+                self._episode_num += 1
+                if log_interval is not None and self._episode_num % log_interval == 0:
+                    self.dump_logs()
+        callback.on_rollout_end()
+        return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training)
+
+    def _update_info_metrics(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
+        """Average each numeric ``info`` value over its episode (the paper's per-step measures)."""
+        keys = [
+            key
+            for key, value in infos[0].items()
+            if key not in RESERVED_INFO_KEYS
+            and isinstance(value, (int, float, np.number))
+            and not isinstance(value, bool)
+        ]
+        if set(keys) != set(self._metric_sums) or len(self._metric_steps) != len(infos):
+            self._metric_sums = {key: np.zeros(len(infos)) for key in keys}
+            self._metric_steps = np.zeros(len(infos))
+        for key in keys:
+            self._metric_sums[key] += [info.get(key, np.nan) for info in infos]
+        self._metric_steps += 1
+        for idx in np.flatnonzero(dones):
+            for key in keys:
+                buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))
+                buffer.append(self._metric_sums[key][idx] / self._metric_steps[idx])
+                self._metric_sums[key][idx] = 0.0
+            self._metric_steps[idx] = 0
+
+    def dump_logs(self) -> None:
+        for key, values in self.ep_metric_buffer.items():
+            self.logger.record(f"rollout/{key}", safe_mean(list(values)))
+        super().dump_logs()
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[Any, tuple[np.ndarray, ...]]:
+        """Act for one env's observation or a VecEnv's batch, carrying the actors' recurrent state.
+
+        :param state: the actors' ``(h, c)``, each ``(n_agents, n_envs, hidden)``, as returned by
+            the previous call; ``None`` starts from zeros
+        :param episode_start: ``(n_envs,)`` flags; the state of flagged envs is reset first
+        :return: the actions (in the env's own format) and the next state
+        """
+        joint = self.policy.joint
+        batched = joint.is_batched(observation)
+        if not batched:
+            observation = (
+                {k: np.asarray(v)[None] for k, v in observation.items()}
+                if joint.layout == "dict"
+                else np.asarray(observation)[None]
+            )
+        obs = joint.flatten_obs(observation)
+        if obs.shape[1] != self.policy.obs_dim:
+            raise ValueError(
+                f"Observation has {obs.shape[1]} values per env, expected {self.policy.obs_dim} "
+                f"for observation space {self.observation_space}"
+            )
+        n_envs = len(obs)
+        if state is None:
+            actor_state = self.policy.initial_state(n_envs).actor
+        else:
+            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in state)
+        if episode_start is not None:
+            starts = th.as_tensor(np.asarray(episode_start, dtype=bool), device=self.device)
+            actor_state = self.policy.reset_state(actor_state, starts)
+        self.policy.set_training_mode(False)
+        obs_tensor = th.as_tensor(obs, device=self.device)
+        actions, _, actor_state = self.policy.act(obs_tensor, actor_state, deterministic)
+        env_actions = joint.to_env_actions(actions)
+        if not batched:
+            env_actions = joint.unbatch_actions(env_actions)
+        return env_actions, tuple(s.cpu().numpy() for s in actor_state)
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """SB3's zip, written to a temporary file and renamed, so a crash never leaves half a save."""
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save(path, exclude, include)
+            return
+        path = pathlib.Path(path)
+        if path.suffix == "":  # as SB3's open_path
+            path = path.with_suffix(".zip")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        super().save(buffer, exclude, include)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            tmp.write_bytes(buffer.getvalue())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfMultiAgentOffPolicyAlgorithm],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | Any | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMultiAgentOffPolicyAlgorithm:
+        """SB3's ``load``, with errors that say which file could not be read and why."""
+        if isinstance(path, (str, pathlib.Path)):
+            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
+            if not any(p.is_file() for p in candidates):
+                raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
+        try:
+            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except (ValueError, KeyError, EOFError, RuntimeError, AssertionError) as error:
+            raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
+
+    def load_replay_buffer(
+        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
+    ) -> None:
+        """Load a buffer saved by :meth:`save_replay_buffer` (the trajectory in progress is kept)."""
+        buffer = load_from_pkl(path, self.verbose)
+        if not isinstance(buffer, RecurrentSequenceBuffer):
+            raise TypeError(f"{path} holds a {type(buffer).__name__}, not a RecurrentSequenceBuffer")
+        buffer.device = self.device
+        self.replay_buffer = buffer

@@ -1,0 +1,33 @@
+"""NamedTuples that carry recurrent state and sampled sequences between the buffer and the algorithm."""
+
+from typing import NamedTuple
+
+import torch as th
+
+#: An LSTM state ``(h, c)``, each shaped ``(n_agents, batch, hidden_size)``. Networks without
+#: recurrence carry zero-width tensors, so every variant flows through the same code.
+LSTMState = tuple[th.Tensor, th.Tensor]
+
+
+class RNNStates(NamedTuple):
+    """Recurrent state of the actors and the centralised critics, one row per agent."""
+
+    actor: LSTMState
+    critic: LSTMState
+
+
+class RecurrentSequenceSamples(NamedTuple):
+    """A batch of sequences, shaped ``(batch, time, ...)``; ``mask`` is 0 on padding.
+
+    ``observations``/``next_observations`` are the agents' flattened observations side by side
+    and ``actions`` their critic encodings side by side, in agent order. The first ``burn_in``
+    steps (known to the buffer) only warm the recurrent state.
+    """
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    rewards: th.Tensor
+    dones: th.Tensor
+    mask: th.Tensor
+    states: RNNStates

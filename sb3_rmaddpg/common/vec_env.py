@@ -1,0 +1,286 @@
+"""The boundary: every kind of multi-agent environment becomes one SB3 ``VecEnv`` plus a
+:class:`JointSpaces` that turns its observations into flat per-agent arrays and back.
+
+Two layouts reach the algorithm:
+
+* **joint** -- a Gymnasium env (or an SB3 VecEnv such as the batched arrival env) whose spaces have a
+  leading agent axis: observation ``Box(n_agents, ...)`` and action ``MultiDiscrete(n_agents, k)``,
+  ``MultiDiscrete(n_agents)`` (one Discrete per agent) or ``Box(n_agents, ...)``.
+* **dict** -- a PettingZoo ``ParallelEnv``, wrapped by :class:`ParallelEnvToGym` into a Gymnasium env
+  with ``Dict`` spaces keyed by agent. Wrapping it as a Gymnasium env (rather than writing a
+  multi-agent VecEnv) lets SB3's own ``DummyVecEnv``/``SubprocVecEnv``/``VecMonitor`` do the
+  batching, auto-reset, terminal observations and episode statistics.
+
+Past this module the algorithm sees only ``(n_envs, obs_dim_total)`` arrays: the agents' flattened
+observations side by side, in agent order.
+"""
+
+from collections.abc import Callable
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.env import AECEnv, ParallelEnv
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, is_vecenv_wrapped
+
+#: info keys that are bookkeeping, not metrics to log.
+RESERVED_INFO_KEYS = frozenset({"terminal_observation", "episode", "TimeLimit.truncated", "agent_rewards"})
+
+
+class JointSpaces:
+    """Per-agent view of a joint (observation, action) space pair, and the conversions at the boundary.
+
+    :raises ValueError: if the spaces are not those of a multi-agent env with at least two agents.
+    """
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+        if isinstance(observation_space, spaces.Dict) and isinstance(action_space, spaces.Dict):
+            if list(observation_space.spaces) != list(action_space.spaces):
+                raise ValueError(
+                    "Dict observation and action spaces must have the same agent keys, got "
+                    f"{list(observation_space.spaces)} and {list(action_space.spaces)}"
+                )
+            self.layout = "dict"
+            self.agents = list(observation_space.spaces)
+            self.observation_spaces = list(observation_space.spaces.values())
+            self.action_spaces = list(action_space.spaces.values())
+        else:
+            self.layout = "joint"
+            self.observation_spaces, self.action_spaces = _split_joint(observation_space, action_space)
+            self.agents = [f"agent_{i}" for i in range(len(self.observation_spaces))]
+        if len(self.agents) < 2:
+            raise ValueError(f"A multi-agent env needs at least 2 agents, got {len(self.agents)}")
+        for agent, space in zip(self.agents, self.observation_spaces):
+            if not isinstance(space, spaces.Box):
+                raise ValueError(
+                    f"Unsupported observation space for {agent}: {space}; each agent needs a Box"
+                )
+        self.obs_dims = [int(np.prod(space.shape)) for space in self.observation_spaces]
+        self.observation_space, self.action_space = observation_space, action_space
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.agents)
+
+    def is_batched(self, obs: np.ndarray | dict[str, np.ndarray]) -> bool:
+        """Whether ``obs`` has a leading env axis (as from a VecEnv) or is a single env's observation."""
+        if self.layout == "dict":
+            return np.ndim(obs[self.agents[0]]) > len(self.observation_spaces[0].shape)
+        return np.ndim(obs) > len(self.observation_space.shape)
+
+    def flatten_obs(self, obs: np.ndarray | dict[str, np.ndarray]) -> np.ndarray:
+        """Batched env observations -> ``(n_envs, sum(obs_dims))`` float32, agents side by side."""
+        if self.layout == "dict":
+            parts = [np.asarray(obs[agent]).reshape(len(obs[agent]), -1) for agent in self.agents]
+            return np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+        obs = np.asarray(obs)
+        return obs.reshape(len(obs), -1).astype(np.float32, copy=False)
+
+    def to_env_actions(self, actions: list[np.ndarray]) -> np.ndarray | list[dict[str, np.ndarray]]:
+        """Per-agent batched actions -> what the VecEnv's ``step`` takes."""
+        if self.layout == "dict":
+            return [dict(zip(self.agents, env_actions)) for env_actions in zip(*actions)]
+        return np.stack(actions, axis=1)
+
+    def unbatch_actions(self, actions: np.ndarray | list[dict[str, np.ndarray]]) -> Any:
+        """The first env's action, for ``predict`` on a single (non-vectorised) observation."""
+        return actions[0]
+
+    def agent_rewards(self, rewards: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
+        """``(n_envs, n_agents)`` rewards: per agent where the env reports them, else the team reward."""
+        if infos and "agent_rewards" in infos[0]:
+            return np.stack([info["agent_rewards"] for info in infos]).astype(np.float32)
+        return np.repeat(np.asarray(rewards, dtype=np.float32)[:, None], self.n_agents, axis=1)
+
+    def next_observations(
+        self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> np.ndarray:
+        """Flat next observations, with the terminal observation where an env auto-reset."""
+        next_obs = new_obs
+        for idx in np.flatnonzero(dones):
+            terminal = infos[idx].get("terminal_observation")
+            if terminal is not None:
+                if next_obs is new_obs:
+                    next_obs = new_obs.copy()
+                batched = (
+                    {k: np.asarray(v)[None] for k, v in terminal.items()}
+                    if self.layout == "dict"
+                    else terminal[None]
+                )
+                next_obs[idx] = self.flatten_obs(batched)[0]
+        return next_obs
+
+
+def _split_joint(observation_space: spaces.Space, action_space: spaces.Space) -> tuple[list, list]:
+    """Split joint spaces with a leading agent axis into per-agent spaces."""
+    hint = (
+        "expected a multi-agent env: a PettingZoo ParallelEnv, or a Gymnasium env whose observation "
+        "space is Box(n_agents, ...) and whose action space has the same leading agent axis"
+    )
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) < 2:
+        raise ValueError(f"Not a multi-agent env: observation space {observation_space}; {hint}")
+    n_agents = observation_space.shape[0]
+    obs_spaces = [
+        spaces.Box(observation_space.low[i], observation_space.high[i], dtype=observation_space.dtype)
+        for i in range(n_agents)
+    ]
+    if isinstance(action_space, spaces.MultiDiscrete) and action_space.shape[0] == n_agents:
+        nvec, start = np.asarray(action_space.nvec), np.asarray(action_space.start)
+        if nvec.ndim == 1:
+            act_spaces = [spaces.Discrete(int(nvec[i]), start=int(start[i])) for i in range(n_agents)]
+        else:
+            act_spaces = [spaces.MultiDiscrete(nvec[i], start=start[i]) for i in range(n_agents)]
+    elif (
+        isinstance(action_space, spaces.Box)
+        and len(action_space.shape) >= 2
+        and action_space.shape[0] == n_agents
+    ):
+        act_spaces = [
+            spaces.Box(action_space.low[i], action_space.high[i], dtype=action_space.dtype)
+            for i in range(n_agents)
+        ]
+    else:
+        raise ValueError(f"Not a multi-agent env: action space {action_space} for {n_agents} agents; {hint}")
+    return obs_spaces, act_spaces
+
+
+class ParallelEnvToGym(gym.Env):
+    """A PettingZoo ``ParallelEnv`` seen as one Gymnasium env with ``Dict`` spaces keyed by agent.
+
+    The scalar reward is the mean of the agents' rewards (the team reward when it is shared);
+    ``info["agent_rewards"]`` keeps each agent's own. Numeric per-agent info values are averaged
+    into the top-level info so they can be logged. Every agent must act for the whole episode:
+    an agent that ends or appears mid-episode raises a ``RuntimeError`` naming it.
+    """
+
+    def __init__(self, env: ParallelEnv) -> None:
+        if not isinstance(env, ParallelEnv):
+            raise TypeError(f"Expected a PettingZoo ParallelEnv, got {type(env).__name__}")
+        self.env = env
+        self.agents = list(env.possible_agents)
+        self.observation_space = spaces.Dict({agent: env.observation_space(agent) for agent in self.agents})
+        self.action_space = spaces.Dict({agent: env.action_space(agent) for agent in self.agents})
+        self.agents = list(self.observation_space.spaces)  # Dict may sort its keys: keep its order
+        self.metadata = getattr(env, "metadata", {})
+        self.render_mode = getattr(env, "render_mode", None)
+
+    def _check_agents(self, present: dict[str, Any], when: str) -> None:
+        if set(present) != set(self.agents):
+            missing, extra = set(self.agents) - set(present), set(present) - set(self.agents)
+            raise RuntimeError(
+                f"Agents changed during an episode ({when}): missing {sorted(missing)}, unexpected "
+                f"{sorted(extra)}. R-MADDPG needs every agent present from reset to the episode's end."
+            )
+
+    @staticmethod
+    def _merge_infos(infos: dict[str, dict[str, Any]]) -> dict[str, Any]:
+        merged: dict[str, list[float]] = {}
+        for info in infos.values():
+            for key, value in info.items():
+                if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+                    merged.setdefault(key, []).append(float(value))
+        return {key: float(np.mean(values)) for key, values in merged.items()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self._check_agents(obs, "at reset")
+        return {agent: obs[agent] for agent in self.agents}, self._merge_infos(infos)
+
+    def step(self, action: dict[str, Any]) -> tuple[dict, float, bool, bool, dict]:
+        obs, rewards, terminations, truncations, infos = self.env.step(action)
+        self._check_agents(obs, "in step")
+        done = {agent: terminations[agent] or truncations[agent] for agent in self.agents}
+        if any(done.values()) and not all(done.values()):
+            finished = sorted(agent for agent, value in done.items() if value)
+            raise RuntimeError(
+                f"Agents changed during an episode: {finished} ended while the others went on. "
+                "R-MADDPG needs every agent present from reset to the episode's end."
+            )
+        terminated = all(terminations[agent] for agent in self.agents)
+        truncated = all(done.values()) and not terminated
+        agent_rewards = np.array([rewards[agent] for agent in self.agents], dtype=np.float32)
+        info = self._merge_infos(infos)
+        info["agent_rewards"] = agent_rewards
+        return (
+            {agent: obs[agent] for agent in self.agents},
+            float(agent_rewards.mean()),
+            terminated,
+            truncated,
+            info,
+        )
+
+    def render(self) -> Any:
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def as_gym_env(env: Any) -> gym.Env:
+    """A Gymnasium env for a ParallelEnv or Gymnasium env; clear errors for anything else."""
+    if isinstance(env, ParallelEnv):
+        return ParallelEnvToGym(env)
+    if isinstance(env, AECEnv):
+        raise TypeError(
+            "PettingZoo AEC envs are not supported; pass the parallel version "
+            "(e.g. module.parallel_env()) or convert it with pettingzoo.utils.conversions.aec_to_parallel"
+        )
+    if isinstance(env, gym.Env):
+        return env
+    raise TypeError(
+        f"Unsupported env {type(env).__name__}: expected a Gymnasium env, an env id, a PettingZoo "
+        "ParallelEnv, a callable returning one of these, or an SB3 VecEnv"
+    )
+
+
+def _build_env(factory: Callable[..., Any], **kwargs: Any) -> gym.Env:
+    return as_gym_env(factory(**kwargs))
+
+
+def make_multiagent_vec_env(
+    env: Any,
+    n_envs: int = 1,
+    seed: int | None = None,
+    vec_env_cls: type[DummyVecEnv] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    vec_env_kwargs: dict[str, Any] | None = None,
+    monitor_wrapper: bool = True,
+) -> VecEnv:
+    """Any supported multi-agent env (id, instance, callable or VecEnv) -> a monitored SB3 VecEnv.
+
+    Several copies (``n_envs > 1``) need something that can make them: an env id or a callable
+    (for SubprocVecEnv the callable must be picklable, e.g. ``mpe2.simple_spread_v3.parallel_env``).
+
+    :raises ValueError: if the env is not multi-agent (see :class:`JointSpaces`).
+    """
+    if isinstance(env, VecEnv):
+        venv = env
+    elif isinstance(env, str) or (callable(env) and not isinstance(env, (gym.Env, ParallelEnv, AECEnv))):
+        factory: Any = env if isinstance(env, str) else partial(_build_env, env)
+        venv = make_vec_env(
+            factory,
+            n_envs=n_envs,
+            seed=seed,
+            env_kwargs=env_kwargs,
+            vec_env_cls=vec_env_cls,
+            vec_env_kwargs=vec_env_kwargs,
+            wrapper_class=None,
+        )
+    else:
+        if n_envs != 1:
+            raise ValueError(
+                f"n_envs={n_envs} needs an env id or a callable that makes the env, not an env instance"
+            )
+        instance = as_gym_env(env)
+        if monitor_wrapper and not isinstance(instance, Monitor):
+            instance = Monitor(instance)
+        venv = DummyVecEnv([lambda: instance])
+    JointSpaces(venv.observation_space, venv.action_space)  # fail early, naming the problem
+    if monitor_wrapper and not is_vecenv_wrapped(venv, VecMonitor) and not any(venv.env_is_wrapped(Monitor)):
+        venv = VecMonitor(venv)
+    return venv

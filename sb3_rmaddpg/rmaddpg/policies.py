@@ -1,0 +1,283 @@
+"""Actor-critic policy of (R-)MADDPG: decentralised actors, one centralised critic per agent.
+
+Agents whose (observation, action) spaces are equal form a *group*; a group's actors are one
+:class:`~sb3_rmaddpg.common.networks.GroupNet` with stacked weights, and all critics (whose inputs are
+the same width) are one more. So a forward pass costs one batched call per group, whatever the
+number of agents. ``share_parameters=True`` gives each group one actor and all agents one critic.
+
+The four architectures of the paper differ only by ``recurrent_actor`` and ``recurrent_critic``:
+``MlpPolicy`` is MADDPG, ``LstmPolicy`` is R-MADDPG, and ``LstmPolicy`` with one flag off gives the
+recurrent-actor-only or recurrent-critic-only variants.
+"""
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_rmaddpg.common.distributions import ActionCodec, make_codec
+from sb3_rmaddpg.common.networks import GroupNet
+from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
+from sb3_rmaddpg.common.vec_env import JointSpaces
+
+
+class RMADDPGPolicy(BasePolicy):
+    """Actors, critics and their targets for every agent.
+
+    :param observation_space: joint observation space (leading agent axis, or Dict keyed by agent)
+    :param action_space: joint action space, laid out like the observation space
+    :param lr_schedule: learning rate schedule (the same for actors and critics)
+    :param net_arch: widths of the fully connected ReLU layers before the recurrent layer
+    :param lstm_hidden_size: width of the LSTM, or of the ReLU layer standing in for it in a
+        non-recurrent network
+    :param recurrent_actor: whether actors carry an LSTM state
+    :param recurrent_critic: whether critics carry an LSTM state
+    :param share_parameters: one actor per group of identical agents and one critic for all
+    :param gumbel_temperature: temperature of the Gumbel-softmax for discrete actions
+    :param exploration_noise: std of the Gaussian noise added to Box actions while collecting
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: list[int] | None = None,
+        lstm_hidden_size: int = 64,
+        recurrent_actor: bool = True,
+        recurrent_critic: bool = True,
+        share_parameters: bool = False,
+        gumbel_temperature: float = 1.0,
+        exploration_noise: float = 0.1,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            normalize_images=False,
+        )
+        if lstm_hidden_size < 1:
+            raise ValueError(f"lstm_hidden_size must be >= 1, got {lstm_hidden_size}")
+        self.net_arch = [64] if net_arch is None else list(net_arch)
+        self.lstm_hidden_size = lstm_hidden_size
+        self.recurrent_actor, self.recurrent_critic = recurrent_actor, recurrent_critic
+        self.share_parameters = share_parameters
+        self.gumbel_temperature, self.exploration_noise = gumbel_temperature, exploration_noise
+        self.activation_fn = activation_fn
+        self.joint = JointSpaces(observation_space, action_space)
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        joint = self.joint
+        groups: list[list[int]] = []
+        for agent, (obs_space, act_space) in enumerate(zip(joint.observation_spaces, joint.action_spaces)):
+            for group in groups:
+                if (
+                    joint.observation_spaces[group[0]] == obs_space
+                    and joint.action_spaces[group[0]] == act_space
+                ):
+                    group.append(agent)
+                    break
+            else:
+                groups.append([agent])
+        self.groups = groups
+        self.codecs: list[ActionCodec] = [
+            make_codec(joint.action_spaces[g[0]], self.gumbel_temperature, self.exploration_noise)
+            for g in groups
+        ]
+        obs_offsets = np.cumsum([0, *joint.obs_dims])
+        act_dims_by_agent = np.zeros(joint.n_agents, dtype=np.int64)
+        for gi, group in enumerate(groups):
+            act_dims_by_agent[group] = self.codecs[gi].critic_dim
+        act_offsets = np.cumsum([0, *act_dims_by_agent])
+        self.obs_dim, self.action_dim = int(obs_offsets[-1]), int(act_offsets[-1])
+        group_order = [agent for group in groups for agent in group]
+        # Columns of each agent's critic action encoding, in group order, then back to agent order.
+        action_cols = np.concatenate([np.arange(act_offsets[a], act_offsets[a + 1]) for a in group_order])
+        own_action = th.zeros(joint.n_agents, self.action_dim)
+        for agent in range(joint.n_agents):
+            own_action[agent, act_offsets[agent] : act_offsets[agent + 1]] = 1.0
+        self.register_buffer("agent_perm", th.as_tensor(np.argsort(group_order)), persistent=False)
+        self.register_buffer("action_perm", th.as_tensor(np.argsort(action_cols)), persistent=False)
+        self.register_buffer("own_action_mask", own_action, persistent=False)
+        for gi, group in enumerate(groups):
+            cols = np.stack([np.arange(obs_offsets[a], obs_offsets[a + 1]) for a in group])
+            self.register_buffer(f"obs_index_{gi}", th.as_tensor(cols), persistent=False)
+            self.register_buffer(f"agent_index_{gi}", th.as_tensor(group), persistent=False)
+
+        def net(members: int, in_dim: int, out_dim: int, recurrent: bool) -> GroupNet:
+            return GroupNet(
+                1 if self.share_parameters else members,
+                in_dim,
+                out_dim,
+                self.net_arch,
+                self.lstm_hidden_size,
+                recurrent,
+                self.activation_fn,
+            )
+
+        self.actors = nn.ModuleList(
+            net(len(g), joint.obs_dims[g[0]], self.codecs[gi].logits_dim, self.recurrent_actor)
+            for gi, g in enumerate(groups)
+        )
+        self.critic = net(joint.n_agents, self.obs_dim + self.action_dim, 1, self.recurrent_critic)
+        self.actors_target = copy.deepcopy(self.actors)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.actors_target.requires_grad_(False)
+        self.critic_target.requires_grad_(False)
+        self.actor_optimizer = self.optimizer_class(
+            self.actors.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.critic_optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    @property
+    def actor_state_size(self) -> int:
+        return self.actors[0].state_size
+
+    @property
+    def critic_state_size(self) -> int:
+        return self.critic.state_size
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            net_arch=self.net_arch,
+            lstm_hidden_size=self.lstm_hidden_size,
+            recurrent_actor=self.recurrent_actor,
+            recurrent_critic=self.recurrent_critic,
+            share_parameters=self.share_parameters,
+            gumbel_temperature=self.gumbel_temperature,
+            exploration_noise=self.exploration_noise,
+            activation_fn=self.activation_fn,
+        )
+        return data
+
+    def initial_state(self, n_envs: int) -> RNNStates:
+        """Zero recurrent state for ``n_envs`` envs (zero-width for non-recurrent nets)."""
+
+        def zeros(size: int) -> LSTMState:
+            return (
+                th.zeros(self.joint.n_agents, n_envs, size, device=self.device),
+                th.zeros(self.joint.n_agents, n_envs, size, device=self.device),
+            )
+
+        return RNNStates(zeros(self.actor_state_size), zeros(self.critic_state_size))
+
+    @staticmethod
+    def reset_state(state: LSTMState, episode_start: th.Tensor) -> LSTMState:
+        """Zero the state of the envs whose episode starts now (``episode_start``: ``(n_envs,)``)."""
+        keep = (1.0 - episode_start.float()).view(1, -1, 1)
+        return state[0] * keep, state[1] * keep
+
+    def actor_logits(
+        self, obs: th.Tensor, state: LSTMState, target: bool = False
+    ) -> tuple[list[th.Tensor], LSTMState]:
+        """Unroll every actor over ``obs`` ``(batch, time, obs_dim)``.
+
+        :return: logits per group ``(members, batch, time, logits_dim)`` and the final state.
+        """
+        actors = self.actors_target if target else self.actors
+        logits, hs, cs = [], [], []
+        for gi, actor in enumerate(actors):
+            agents = getattr(self, f"agent_index_{gi}")
+            x = obs[..., getattr(self, f"obs_index_{gi}")].permute(2, 0, 1, 3)
+            out, (h, c) = actor(x, (state[0][agents], state[1][agents]))
+            logits.append(out)
+            hs.append(h)
+            cs.append(c)
+        return logits, (th.cat(hs)[self.agent_perm], th.cat(cs)[self.agent_perm])
+
+    def _agent_order(self, per_group: list[th.Tensor]) -> th.Tensor:
+        """Group outputs ``(members, *batch, width)`` -> ``(*batch, sum of widths)`` in agent order."""
+        flat = [g.movedim(0, -2).flatten(-2) for g in per_group]
+        return th.cat(flat, dim=-1)[..., self.action_perm]
+
+    def soft_actions(self, logits: list[th.Tensor]) -> th.Tensor:
+        """Differentiable critic encodings of every agent's action, side by side."""
+        return self._agent_order([codec.soft_sample(lg) for codec, lg in zip(self.codecs, logits)])
+
+    def q_values(
+        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
+    ) -> tuple[th.Tensor, LSTMState]:
+        """Unroll every critic. ``obs``: ``(batch, time, obs_dim)``; ``actions``: ``(batch, time,
+        action_dim)`` shared by all critics, or ``(n_agents, batch, time, action_dim)`` one per critic.
+
+        :return: Q-values ``(n_agents, batch, time)`` and the final state.
+        """
+        n_agents = self.joint.n_agents
+        if actions.dim() == 3:
+            actions = actions.expand(n_agents, *actions.shape)
+        x = th.cat([obs.expand(n_agents, *obs.shape), actions], dim=-1)
+        q, state = (self.critic_target if target else self.critic)(x, state)
+        return q.squeeze(-1), state
+
+    def replace_own_actions(self, buffer_actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
+        """Critic ``i``'s action input: agent ``i``'s slot from ``own_actions``, the others from the buffer.
+
+        Both inputs are ``(batch, time, action_dim)``; the result is ``(n_agents, batch, time, action_dim)``.
+        """
+        mask = self.own_action_mask.view(self.joint.n_agents, 1, 1, -1)
+        return buffer_actions.unsqueeze(0) * (1.0 - mask) + own_actions.unsqueeze(0) * mask
+
+    @th.no_grad()
+    def act(
+        self, obs: th.Tensor, state: LSTMState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        """One step for ``obs`` ``(n_envs, obs_dim)``.
+
+        :return: per-agent env actions, the critic encoding of the joint action ``(n_envs, action_dim)``
+            and the actors' next state.
+        """
+        logits, state = self.actor_logits(obs.unsqueeze(1), state)
+        env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
+        encodings = []
+        for gi, (codec, lg) in enumerate(zip(self.codecs, logits)):
+            action, encoding = codec.act(lg[:, :, 0], deterministic)
+            encodings.append(encoding)
+            values = codec.to_env(action.cpu().numpy())
+            for member, agent in enumerate(self.groups[gi]):
+                env_actions[agent] = values[member]
+        return env_actions, self._agent_order(encodings), state
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        """Stateless prediction is not meaningful for recurrent actors; use the algorithm's ``predict``."""
+        raise NotImplementedError("Use RecurrentMADDPG.predict(obs, state, episode_start) to act")
+
+
+class MlpPolicy(RMADDPGPolicy):
+    """MADDPG: no recurrence in actors or critics."""
+
+    def __init__(
+        self, *args: Any, recurrent_actor: bool = False, recurrent_critic: bool = False, **kwargs: Any
+    ):
+        if recurrent_actor or recurrent_critic:
+            raise ValueError(
+                "MlpPolicy has no recurrence: recurrent_actor/recurrent_critic must be False. "
+                "Use 'LstmPolicy' with policy_kwargs=dict(recurrent_actor=..., recurrent_critic=...)"
+            )
+        super().__init__(*args, recurrent_actor=False, recurrent_critic=False, **kwargs)
+
+
+class LstmPolicy(RMADDPGPolicy):
+    """R-MADDPG: recurrent actors and critics by default; turn one off for the paper's other variants."""
+
+    def __init__(
+        self, *args: Any, recurrent_actor: bool = True, recurrent_critic: bool = True, **kwargs: Any
+    ):
+        if not (recurrent_actor or recurrent_critic):
+            raise ValueError(
+                "LstmPolicy with recurrent_actor=False and recurrent_critic=False has no recurrence; "
+                "use 'MlpPolicy' for MADDPG"
+            )
+        super().__init__(*args, recurrent_actor=recurrent_actor, recurrent_critic=recurrent_critic, **kwargs)

@@ -1,0 +1,199 @@
+"""R-MADDPG (Wang, Everett, How 2019): MADDPG whose actors and centralised critics may be LSTMs.
+
+One ``train()`` holds the whole MADDPG update for every agent at once; the four architectures of the
+paper are policy flags (see :mod:`sb3_rmaddpg.rmaddpg.policies`). Sequences are unrolled from the
+state the buffer gives (stored, or zero), the first ``burn_in`` steps without gradient.
+
+Targets: the target critic's history is built from the same action source as its current input.
+The target actors and target critic are unrolled over ``o_0, o_1, ..., o_T`` (the first observation
+followed by the next observations) with the target actors' Gumbel-softmax actions, and step ``t``'s
+target uses the output at ``t + 1``. Likewise, critic ``i``'s value in agent ``i``'s policy loss is
+unrolled with agent ``i``'s current soft actions at every step and the others' replayed actions.
+"""
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_rmaddpg.common.buffers import HiddenStateMode
+from sb3_rmaddpg.common.networks import clip_grad_norm_per_member
+from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
+from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy, RMADDPGPolicy
+
+SelfRecurrentMADDPG = TypeVar("SelfRecurrentMADDPG", bound="RecurrentMADDPG")
+
+
+class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
+    """Recurrent Multi-Agent DDPG. Defaults are the paper's (Section 5.1).
+
+    :param policy: ``"LstmPolicy"`` (R-MADDPG), ``"MlpPolicy"`` (MADDPG) or a policy class
+    :param env: see :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
+    :param learning_rate: Adam learning rate of actors and critics
+    :param buffer_size: replay capacity in steps
+    :param learning_starts: steps collected before training (256 episodes of 100 steps)
+    :param batch_size: sequences (whole episodes by default) per update
+    :param tau: soft target update coefficient
+    :param gamma: discount factor
+    :param train_freq: update the model every ``train_freq`` steps (of each env)
+    :param gradient_steps: updates per ``train_freq``
+    :param max_grad_norm: gradient norm clip, per agent and network
+    :param actor_regularization: weight of the mean squared actor logits in the policy loss
+    :param sequence_length: steps per replayed sequence (``None``: whole episodes)
+    :param hidden_state: ``"stored"`` (the paper's) or ``"zero"`` recurrent state at sequence starts
+    :param burn_in: steps at each sequence start that only warm the recurrent state (R2D2)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "LstmPolicy": LstmPolicy}
+    policy: RMADDPGPolicy
+
+    def __init__(
+        self,
+        policy: str | type[RMADDPGPolicy],
+        env: GymEnv | str | VecEnv | Any | None,
+        learning_rate: float | Schedule = 0.01,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 25_600,
+        batch_size: int = 256,
+        tau: float = 0.01,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 100,
+        gradient_steps: int = 1,
+        max_grad_norm: float = 0.5,
+        actor_regularization: float = 1e-3,
+        sequence_length: int | None = None,
+        hidden_state: HiddenStateMode = "stored",
+        burn_in: int = 0,
+        n_envs: int = 1,
+        vec_env_cls: type[VecEnv] | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        device: th.device | str = "auto",
+        seed: int | None = None,
+        _init_setup_model: bool = True,
+    ) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            sequence_length=sequence_length,
+            hidden_state=hidden_state,
+            burn_in=burn_in,
+            n_envs=n_envs,
+            vec_env_cls=vec_env_cls,
+            env_kwargs=env_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            _init_setup_model=False,
+        )
+        self.max_grad_norm = max_grad_norm
+        self.actor_regularization = actor_regularization
+        if _init_setup_model:
+            self._setup_model()
+
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])
+        critic_losses, actor_losses = [], []
+        for _ in range(gradient_steps):
+            critic_loss, actor_loss = self._update(self.replay_buffer.sample(batch_size))
+            critic_losses.append(critic_loss)
+            actor_losses.append(actor_loss)
+            self._n_updates += 1
+        critic_mean, actor_mean = np.mean(critic_losses, axis=0), np.mean(actor_losses, axis=0)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", float(critic_mean.mean()))
+        self.logger.record("train/actor_loss", float(actor_mean.mean()))
+        for agent, critic, actor in zip(self.policy.joint.agents, critic_mean, actor_mean):
+            self.logger.record(f"train/critic_loss_{agent}", float(critic))
+            self.logger.record(f"train/actor_loss_{agent}", float(actor))
+
+    def _check_finite(self, losses: th.Tensor, name: str) -> None:
+        """Stop before a non-finite loss touches the weights, naming the agent and the loss."""
+        if not th.isfinite(losses).all():
+            agents = [a for a, ok in zip(self.policy.joint.agents, th.isfinite(losses).tolist()) if not ok]
+            raise FloatingPointError(
+                f"Non-finite {name} loss for agent(s) {agents} at update {self._n_updates}: "
+                f"{losses.tolist()}. Training stopped before applying it, so the weights and any saved "
+                "checkpoint are the last good ones. Check the env's observations and rewards for NaN/inf, "
+                "or lower the learning rate."
+            )
+
+    def _update(self, data: RecurrentSequenceSamples) -> tuple[np.ndarray, np.ndarray]:
+        """One MADDPG update of every agent's critic, then actor, then the targets.
+
+        :return: per-agent critic and actor losses.
+        """
+        policy, k = self.policy, self.replay_buffer.burn_in
+        obs, actions = data.observations, data.actions
+        mask = data.mask[:, k:]
+        n_valid = mask.sum().clamp(min=1.0)
+
+        def masked_mean(values: th.Tensor) -> th.Tensor:  # (n_agents, batch, time) -> (n_agents,)
+            return (values * mask).sum(dim=(1, 2)) / n_valid
+
+        with th.no_grad():
+            target_obs = th.cat([obs[:, :1], data.next_observations], dim=1)
+            target_logits, _ = policy.actor_logits(target_obs, data.states.actor, target=True)
+            target_actions = policy.soft_actions(target_logits)
+            next_q, _ = policy.q_values(target_obs, target_actions, data.states.critic, target=True)
+            rewards, not_done = data.rewards[:, k:].permute(2, 0, 1), 1.0 - data.dones[:, k:]
+            target_q = rewards + self.gamma * not_done * next_q[:, :, 1:][:, :, k:]
+            actor_state, critic_state = data.states
+            if k:  # burn-in: warm the online networks' states on the first k steps
+                _, actor_state = policy.actor_logits(obs[:, :k], actor_state)
+                _, critic_state = policy.q_values(obs[:, :k], actions[:, :k], critic_state)
+        obs, actions = obs[:, k:], actions[:, k:]
+
+        q, _ = policy.q_values(obs, actions, critic_state)
+        critic_loss = masked_mean((q - target_q) ** 2)
+        self._check_finite(critic_loss, "critic")
+        policy.critic_optimizer.zero_grad()
+        critic_loss.sum().backward()
+        clip_grad_norm_per_member(policy.critic, self.max_grad_norm)
+        policy.critic_optimizer.step()
+
+        logits, _ = policy.actor_logits(obs, actor_state)
+        own_actions = policy.replace_own_actions(actions, policy.soft_actions(logits))
+        policy.critic.requires_grad_(False)  # the policy loss only moves the actors
+        q_pi, _ = policy.q_values(obs, own_actions, critic_state)
+        policy.critic.requires_grad_(True)
+        logit_penalty = th.cat([(lg**2).mean(dim=-1) for lg in logits])[policy.agent_perm]
+        actor_loss = masked_mean(-q_pi + self.actor_regularization * logit_penalty)
+        self._check_finite(actor_loss, "actor")
+        policy.actor_optimizer.zero_grad()
+        actor_loss.sum().backward()
+        for actor in policy.actors:
+            clip_grad_norm_per_member(actor, self.max_grad_norm)
+        policy.actor_optimizer.step()
+
+        polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), self.tau)
+        polyak_update(policy.actors.parameters(), policy.actors_target.parameters(), self.tau)
+        return critic_loss.detach().cpu().numpy(), actor_loss.detach().cpu().numpy()
+
+
+class MADDPG(RecurrentMADDPG):
+    """MADDPG (Lowe et al. 2017): :class:`RecurrentMADDPG` restricted to the non-recurrent policy."""
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}

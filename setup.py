@@ -1,0 +1,66 @@
+"""Packaging for sb3-rmaddpg: runtime requirements are ranges; CI pins torch via constraints.txt."""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+version = (Path(__file__).parent / "sb3_rmaddpg" / "version.txt").read_text().strip()
+long_description = (Path(__file__).parent / "README.md").read_text(encoding="utf-8")
+
+extras = {
+    "tests": [
+        "pytest>=7",
+        "pytest-xdist>=3",
+        "mpe2>=1.0",
+        "psycopg[binary]>=3.1",
+        "sqlalchemy>=2",
+        "matplotlib>=3.6",
+        "pandas>=1.5",
+        "pyyaml>=6",
+        "ruff>=0.6",
+    ],
+    "docs": [
+        "sphinx>=7",
+        "sphinx-rtd-theme>=2",
+        "matplotlib>=3.6",
+    ],
+    "zoo": [
+        "optuna>=3.5",
+        "pyyaml>=6",
+        "matplotlib>=3.6",
+        "pandas>=1.5",
+    ],
+    "extra": [
+        "mpe2>=1.0",
+        "matplotlib>=3.6",
+        "pandas>=1.5",
+        "tqdm",
+        "rich",
+        "tensorboard>=2.9",
+        "imageio>=2.20",
+    ],
+}
+
+setup(
+    name="sb3_rmaddpg",
+    version=version,
+    description="Recurrent MADDPG (R-MADDPG) for Stable-Baselines3: multi-agent RL under partial "
+    "observability and limited communication",
+    long_description=long_description,
+    long_description_content_type="text/markdown",
+    packages=find_packages(include=["sb3_rmaddpg", "sb3_rmaddpg.*"]),
+    package_data={"sb3_rmaddpg": ["py.typed", "version.txt"]},
+    python_requires=">=3.10",
+    install_requires=[
+        "stable-baselines3>=2.3,<3",
+        "sb3-contrib>=2.3,<3",
+        "torch>=2.3",
+        "gymnasium>=0.29.1,<2",
+        "pettingzoo>=1.24",
+        "supersuit>=3.9",
+        "optuna>=3.5",
+        "numpy>=1.24",
+    ],
+    extras_require=extras,
+    license="MIT",
+)
