@@ -1,0 +1,98 @@
+"""
+Gymnasium view of the simultaneous-arrival task: one env whose observation and action stack all agents.
+
+It is :class:`~sb3_rmaddpg.envs.arrival.ArrivalCore` with ``n_envs=1``; the registered id adds no
+``TimeLimit`` wrapper because the env truncates itself at ``max_steps`` (a second limit could only disagree).
+"""
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_rmaddpg.envs.arrival import N_PHYSICAL, N_VERBAL, STEP_SIZE, ArrivalCore
+from sb3_rmaddpg.envs.rendering import RENDER_MODES, check_render_mode, render_frame
+
+ENV_ID = "sb3_rmaddpg/SimultaneousArrival-v0"
+
+
+def arrival_spaces(core: ArrivalCore) -> tuple[spaces.Box, spaces.MultiDiscrete]:
+    """
+    Joint observation ``(n_agents, obs_dim)`` and action ``(n_agents, 2)`` spaces, shared by every view.
+
+    Without walls an agent can end at most ``STEP_SIZE * max_steps`` beyond its start in [-1, 1], which bounds
+    positions and messages (the no-message value -1 lies inside); the goal stays in [-1, 1], the budget in
+    [0, 1].
+    """
+    reach = 1.0 + STEP_SIZE * core.max_steps
+    n_slots = core.n_agents - 1
+    high = np.array([reach, reach, 1.0, 1.0] + [reach] * (2 * n_slots) + [1.0], dtype=np.float32)
+    low = -high
+    low[-1] = 0.0
+    observation_space = spaces.Box(
+        np.tile(low, (core.n_agents, 1)), np.tile(high, (core.n_agents, 1)), dtype=np.float32
+    )
+    action_space = spaces.MultiDiscrete(np.tile([N_PHYSICAL, N_VERBAL], (core.n_agents, 1)))
+    return observation_space, action_space
+
+
+def metrics_info(metrics: dict[str, np.ndarray], env_index: int) -> dict[str, Any]:
+    """One env's metrics as Python numbers, so infos hold no NumPy scalars."""
+    return {key: value[env_index].item() for key, value in metrics.items()}
+
+
+class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    The simultaneous-arrival task (Wang, Everett and How 2019) for one team, with a scalar team reward.
+
+    ``info`` carries ``team_dist``, ``team_diff`` (the paper's Euclidean terms), ``budget_left`` (fraction)
+    and ``messages_sent`` (this episode). Episodes are always truncated, never terminated.
+
+    :param n_agents: agents per team
+    :param observability: ``"partial"`` or ``"full"``
+    :param comm_budget: messages per episode shared by the team, 0 for none, None for unlimited
+    :param max_steps: episode length
+    :param reward: ``"paper"`` or ``"original"`` (see :class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
+    :param render_mode: None or ``"rgb_array"``
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(
+        self,
+        n_agents: int = 2,
+        observability: str = "partial",
+        comm_budget: int | None = 20,
+        max_steps: int = 100,
+        reward: str = "paper",
+        render_mode: str | None = None,
+    ) -> None:
+        check_render_mode(render_mode)
+        self.core = ArrivalCore(1, n_agents, observability, comm_budget, max_steps, reward)
+        self.observation_space, self.action_space = arrival_spaces(self.core)
+        self.render_mode = render_mode
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        # The core draws from the env's own generator, so Gymnasium seeding semantics hold unchanged.
+        self.core.rngs[0] = self.np_random
+        return self.core.reset()[0], {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, truncated, metrics = self.core.step(np.expand_dims(action, 0))
+        return obs[0], float(reward[0]), False, bool(truncated[0]), metrics_info(metrics, 0)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array'.")
+            return None
+        return render_frame(self.core.positions[0], self.core.goal[0], self.core.sent[0])
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_ID` with Gymnasium; calling it again is harmless."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="sb3_rmaddpg.envs.gym_arrival:SimultaneousArrivalEnv")
