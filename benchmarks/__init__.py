@@ -1,0 +1,1 @@
+"""Speed and paper-reproduction benchmarks; run them as modules from the repository root."""
