@@ -89,19 +89,24 @@ CASES: list[tuple[str, Callable[[np.ndarray], Callable[[], None]], tuple[int, ..
 ]
 
 
-def measure(
-    make_run: Callable[[np.ndarray], Callable[[], None]], n_envs: int, steps: int, repeats: int
-) -> list[float]:
-    """Agent-steps per second of each repeat, after one untimed warm-up run."""
-    actions = np.random.default_rng(0).integers(0, [5, 2], size=(steps, n_envs, N_AGENTS, 2))
-    run = make_run(actions)
-    run()
-    rates = []
+def measure(steps: int, repeats: int) -> list[dict[str, Any]]:
+    """
+    Agent-steps per second of every case and repeat, after one untimed warm-up run each. Repeats go round
+    all cases in turn, so a change in the load of a shared machine hits every case alike.
+    """
+    runs = []
+    for view, make_run, env_counts in CASES:
+        for n_envs in env_counts:
+            actions = np.random.default_rng(0).integers(0, [5, 2], size=(steps, n_envs, N_AGENTS, 2))
+            run = make_run(actions)
+            run()
+            runs.append(({"view": view, "n_envs": n_envs, "repeats": []}, run))
     for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        rates.append(steps * n_envs * N_AGENTS / (time.perf_counter() - start))
-    return rates
+        for result, run in runs:
+            start = time.perf_counter()
+            run()
+            result["repeats"].append(steps * result["n_envs"] * N_AGENTS / (time.perf_counter() - start))
+    return [{**result, "agent_steps_per_s": statistics.median(result["repeats"])} for result, _ in runs]
 
 
 def machine_info() -> dict[str, Any]:
@@ -123,18 +128,14 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--steps", type=int, default=500, help="steps per timed run")
-    parser.add_argument("--repeats", type=int, default=5, help="timed runs per case; the median is reported")
+    parser.add_argument("--repeats", type=int, default=7, help="timed runs per case; the median is reported")
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="where to write the JSON results")
     args = parser.parse_args()
 
-    results = []
+    results = measure(args.steps, args.repeats)
     print(f"{'view':<12}{'n_envs':>8}{'agent-steps/s':>16}")
-    for view, make_run, env_counts in CASES:
-        for n_envs in env_counts:
-            rates = measure(make_run, n_envs, args.steps, args.repeats)
-            median = statistics.median(rates)
-            results.append({"view": view, "n_envs": n_envs, "agent_steps_per_s": median, "repeats": rates})
-            print(f"{view:<12}{n_envs:>8}{median:>16,.0f}")
+    for result in results:
+        print(f"{result['view']:<12}{result['n_envs']:>8}{result['agent_steps_per_s']:>16,.0f}")
 
     reached = {
         result["view"]: result["agent_steps_per_s"] >= TARGET["agent_steps_per_s"]

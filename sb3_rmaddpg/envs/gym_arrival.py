@@ -37,9 +37,16 @@ def arrival_spaces(core: ArrivalCore) -> tuple[spaces.Box, spaces.MultiDiscrete]
     return observation_space, action_space
 
 
-def metrics_info(metrics: dict[str, np.ndarray], env_index: int) -> dict[str, Any]:
-    """One env's metrics as Python numbers, so infos hold no NumPy scalars."""
-    return {key: value[env_index].item() for key, value in metrics.items()}
+def metric_infos(metrics: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """
+    One info dict per env holding its metrics as Python numbers. A comprehension with literal keys over
+    pre-converted lists is the cheapest way to give each of a thousand envs its own dict every step.
+    """
+    columns = (metrics[key].tolist() for key in ("team_dist", "team_diff", "budget_left", "messages_sent"))
+    return [
+        {"team_dist": dist, "team_diff": diff, "budget_left": budget, "messages_sent": sent}
+        for dist, diff, budget, sent in zip(*columns)
+    ]
 
 
 class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -83,7 +90,7 @@ class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         obs, reward, truncated, metrics = self.core.step(np.expand_dims(action, 0))
-        return obs[0], float(reward[0]), False, bool(truncated[0]), metrics_info(metrics, 0)
+        return obs[0], float(reward[0]), False, bool(truncated[0]), metric_infos(metrics)[0]
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -16,11 +16,8 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from sb3_rmaddpg.envs.arrival import ArrivalCore
-from sb3_rmaddpg.envs.gym_arrival import arrival_spaces
+from sb3_rmaddpg.envs.gym_arrival import arrival_spaces, metric_infos
 from sb3_rmaddpg.envs.rendering import check_render_mode, render_frame
-
-# The order of the names in step_wait's info dicts.
-_METRIC_KEYS = ("team_dist", "team_diff", "budget_left", "messages_sent")
 
 
 class ArrivalVecEnv(VecEnv):
@@ -41,6 +38,8 @@ class ArrivalVecEnv(VecEnv):
     :param render_mode: None or ``"rgb_array"``
     """
 
+    _actions: np.ndarray
+
     def __init__(
         self,
         n_envs: int,
@@ -56,7 +55,6 @@ class ArrivalVecEnv(VecEnv):
         # Set before VecEnv.__init__, which reads it through get_attr.
         self.render_mode = render_mode
         super().__init__(n_envs, *arrival_spaces(self.core))
-        self._actions: np.ndarray
 
     def reset(self) -> VecEnvObs:
         obs = self.core.reset(seeds=self._seeds)
@@ -70,11 +68,7 @@ class ArrivalVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, metrics = self.core.step(self._actions)
-        # Dicts built from Python lists in one comprehension: the cheapest way to give every env its own.
-        infos = [
-            {"team_dist": dist, "team_diff": diff, "budget_left": budget, "messages_sent": sent}
-            for dist, diff, budget, sent in zip(*(metrics[key].tolist() for key in _METRIC_KEYS))
-        ]
+        infos = metric_infos(metrics)
         if dones.any():
             done_indices = np.flatnonzero(dones)
             for k in done_indices.tolist():
