@@ -2,8 +2,9 @@
 
 Steps are stored flat, one row per step and env, exactly as SB3's ``ReplayBuffer`` does; sequences
 are cut and padded only when a batch is sampled, so memory grows with what is stored, never with
-padding. A sequence never crosses an episode boundary: steps after the episode's end (or past the
-newest stored step) are padding with ``mask == 0``.
+padding. A sequence never crosses an episode boundary: steps after the episode's end, from the next
+episode's start (where a reset cut an episode short) or past the newest stored step are padding with
+``mask == 0``.
 """
 
 from typing import Literal
@@ -55,6 +56,11 @@ class RecurrentSequenceBuffer:
             raise ValueError(f"sequence_length must be None (whole episodes) or >= 1, got {sequence_length}")
         if burn_in < 0:
             raise ValueError(f"burn_in must be >= 0, got {burn_in}")
+        if burn_in and sequence_length is None:
+            raise ValueError(
+                f"burn_in={burn_in} needs a sequence_length: whole episodes start from their true (zero) "
+                "state, so a burn-in would only drop each episode's first steps from the loss"
+            )
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.n_envs, self.n_agents = n_envs, n_agents
         self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
@@ -144,10 +150,13 @@ class RecurrentSequenceBuffer:
         env_index = envs[:, None]
         # Steps stored after the start, in ring order; the newest step is at pos - 1.
         available = (self.pos - rows - 1) % self.buffer_size + 1 if self.full else self.pos - rows
-        ended_before = (
-            np.cumsum(self.episode_end[index, env_index], axis=1) - self.episode_end[index, env_index]
-        )
-        mask = (offsets < available[:, None]) & (ended_before == 0)
+        ends = self.episode_end[index, env_index]
+        # A later start ends the sequence too: a reset outside the rollout (a new ``learn()``, a loaded
+        # buffer) cuts an episode without flagging its last step as an end.
+        later_starts = self.episode_start[index, env_index]
+        later_starts[:, 0] = False
+        boundaries_before = np.cumsum(ends, axis=1) - ends + np.cumsum(later_starts, axis=1)
+        mask = (offsets < available[:, None]) & (boundaries_before == 0)
         steps = int(mask.sum(axis=1).max())  # trim padding common to the whole batch
         index, mask = index[:, :steps], mask[:, :steps]
         states = RNNStates(
