@@ -46,8 +46,9 @@ class GroupLSTM(nn.Module):
         gates_x = self.input_proj(x.reshape(members, batch * steps, -1)).reshape(members, batch, steps, -1)
         h, c = state
         outputs = []
-        for t in range(steps):
-            i, f, g, o = (gates_x[:, :, t] + th.matmul(h, self.weight_hh)).chunk(4, dim=-1)
+        # unbind, not gates_x[:, :, t]: a slice's backward allocates the whole tensor at every step
+        for gates_t in gates_x.unbind(dim=2):
+            i, f, g, o = (gates_t + th.matmul(h, self.weight_hh)).chunk(4, dim=-1)
             c = th.sigmoid(f) * c + th.sigmoid(i) * th.tanh(g)
             h = th.sigmoid(o) * th.tanh(c)
             outputs.append(h)
