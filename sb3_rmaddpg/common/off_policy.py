@@ -158,11 +158,21 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
+        """SB3's, plus the per-episode state that must restart with it.
+
+        SB3 resets the env when ``reset_num_timesteps`` or when there is no last observation (after
+        ``load`` or ``set_env``); the episodes in progress end there, so their recurrent state and partial
+        info sums go too. Like SB3's ``ep_info_buffer``, the info means restart with the step count.
+        """
+        env_reset = reset_num_timesteps or self._last_obs is None
         total_timesteps, callback = super()._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        if reset_num_timesteps or self._rnn_states is None:
+        if env_reset or self._rnn_states is None:
             self._rnn_states = self.policy.initial_state(self.n_envs)
+            self._metric_sums, self._metric_steps = {}, np.zeros(0)
+        if reset_num_timesteps:
+            self.ep_metric_buffer = {}
         return total_timesteps, callback
 
     def collect_rollouts(

@@ -150,8 +150,11 @@ class RMADDPGPolicy(BasePolicy):
         return self.critic.state_size
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
+        """What ``BasePolicy.load`` passes to ``__init__``: every argument, as SB3's policies save them."""
         data = super()._get_constructor_parameters()
+        del data["normalize_images"]  # observations are flat vectors; the constructor takes no such flag
         data.update(
+            lr_schedule=self._dummy_schedule,  # the optimisers' state is the algorithm's to save
             net_arch=self.net_arch,
             lstm_hidden_size=self.lstm_hidden_size,
             recurrent_actor=self.recurrent_actor,
@@ -160,6 +163,8 @@ class RMADDPGPolicy(BasePolicy):
             gumbel_temperature=self.gumbel_temperature,
             exploration_noise=self.exploration_noise,
             activation_fn=self.activation_fn,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
         )
         return data
 

@@ -1,0 +1,130 @@
+"""predict: actions in the env's own format, recurrent state carried between calls, reset on episode_start."""
+
+import numpy as np
+import pytest
+from conftest import TINY_NET, BoxTeamEnv, TinyParallelEnv, arrival
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
+
+
+def box_model(policy: str = "LstmPolicy", **net_kwargs) -> RecurrentMADDPG:
+    return RecurrentMADDPG(policy, BoxTeamEnv(), policy_kwargs={**TINY_NET, **net_kwargs}, seed=0)
+
+
+def two_observations(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    env = BoxTeamEnv()
+    obs0, _ = env.reset(seed=seed)
+    obs1, *_ = env.step(env.action_space.sample())
+    return obs0, obs1
+
+
+@pytest.mark.parametrize(
+    ("policy", "net_kwargs", "recurrent_actor"),
+    [
+        ("LstmPolicy", {}, True),
+        ("LstmPolicy", {"recurrent_critic": False}, True),
+        ("LstmPolicy", {"recurrent_actor": False}, False),
+        ("MlpPolicy", {}, False),
+    ],
+)
+def test_state_is_carried_and_reset_on_episode_start(policy, net_kwargs, recurrent_actor):
+    model = box_model(policy, **net_kwargs)
+    obs0, obs1 = two_observations()
+    action0, state = model.predict(obs0, deterministic=True)
+    assert action0.shape == (2, 2) and model.action_space.contains(action0)
+    width = 16 if recurrent_actor else 0
+    assert [s.shape for s in state] == [(2, 1, width), (2, 1, width)]
+
+    carried, carried_state = model.predict(obs1, state=state, deterministic=True)
+    fresh, fresh_state = model.predict(obs1, deterministic=True)
+    reset, reset_state = model.predict(obs1, state=state, episode_start=np.array([True]), deterministic=True)
+    np.testing.assert_array_equal(reset, fresh)
+    np.testing.assert_array_equal(reset_state[0], fresh_state[0])
+    if recurrent_actor:
+        assert not np.allclose(carried, fresh), "the carried state did not change the action"
+        assert not np.allclose(carried_state[0], fresh_state[0])
+        # not resetting is the same as passing the state on
+        kept, _ = model.predict(obs1, state=state, episode_start=np.array([False]), deterministic=True)
+        np.testing.assert_array_equal(kept, carried)
+    else:
+        np.testing.assert_array_equal(carried, fresh)
+
+
+def test_episode_start_resets_only_the_flagged_envs():
+    model = box_model()
+    envs = [BoxTeamEnv() for _ in range(3)]
+    first = np.stack([env.reset(seed=i)[0] for i, env in enumerate(envs)])
+    second = np.stack([env.step(env.action_space.sample())[0] for env in envs])
+    _, state = model.predict(first, deterministic=True)
+    assert state[0].shape == (2, 3, 16)
+    starts = np.array([True, False, True])
+    actions, _ = model.predict(second, state=state, episode_start=starts, deterministic=True)
+    assert actions.shape == (3, 2, 2)
+    for i in range(3):
+        own_state = None if starts[i] else tuple(s[:, i : i + 1] for s in state)
+        single, _ = model.predict(second[i], state=own_state, deterministic=True)
+        np.testing.assert_allclose(actions[i], single, rtol=1e-6, atol=1e-6)
+
+
+def test_single_and_batched_observations_agree():
+    model = RecurrentMADDPG("LstmPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0)
+    venv = arrival(2, seed=3)
+    obs = venv.reset()
+    batched, _ = model.predict(obs, deterministic=True)
+    assert batched.shape == (2, 2, 2)
+    for i in range(2):
+        single, _ = model.predict(obs[i], deterministic=True)
+        assert single.shape == (2, 2)
+        np.testing.assert_array_equal(single, batched[i])
+    venv.step(batched)  # the VecEnv takes them as they are
+
+
+def test_stochastic_actions_vary_and_stay_in_bounds():
+    model = box_model()
+    obs0, _ = two_observations()
+    deterministic = [model.predict(obs0, deterministic=True)[0] for _ in range(3)]
+    np.testing.assert_array_equal(deterministic[0], deterministic[1])
+    noisy = np.stack([model.predict(obs0)[0] for _ in range(20)])
+    assert np.ptp(noisy, axis=0).min() > 0
+    space = model.action_space
+    assert np.all(noisy >= space.low) and np.all(noisy <= space.high)
+
+
+def test_dict_observations_give_dict_actions():
+    env = TinyParallelEnv()
+    model = RecurrentMADDPG("LstmPolicy", TinyParallelEnv(), policy_kwargs=TINY_NET, seed=0)
+    obs, _ = env.reset(seed=0)
+    action, state = model.predict(obs, deterministic=True)
+    assert set(action) == {"a", "b"}
+    assert all(env.action_space(agent).contains(int(value)) for agent, value in action.items())
+    venv = make_multiagent_vec_env(TinyParallelEnv, n_envs=2, seed=0)
+    batch = venv.reset()
+    actions, state = model.predict(batch, state=None, deterministic=True)
+    assert len(actions) == 2 and all(set(a) == {"a", "b"} for a in actions)
+    assert state[0].shape == (2, 2, 16)
+    venv.step(actions)
+
+
+def test_wrong_observation_shape_is_named():
+    model = box_model()
+    with pytest.raises(ValueError, match="Observation has 4 values per env, expected 6"):
+        model.predict(np.zeros((1, 2, 2), dtype=np.float32))
+
+
+def test_evaluate_policy_passes_the_state_through():
+    """evaluate_policy feeds predict's state back with episode_start; a recurrent actor must score like a
+    manual loop that does the same."""
+    model = box_model()
+    venv = make_multiagent_vec_env(BoxTeamEnv, n_envs=1, seed=5)
+    mean, _ = evaluate_policy(model, venv, n_eval_episodes=2, deterministic=True)
+    env, total, state = BoxTeamEnv(), [], None
+    for episode in range(2):
+        obs, _ = env.reset(seed=5) if episode == 0 else env.reset()
+        done, ret, start = False, 0.0, np.array([True])
+        while not done:
+            action, state = model.predict(obs, state=state, episode_start=start, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            ret, done, start = ret + reward, terminated or truncated, np.array([False])
+        total.append(ret)
+    assert mean == pytest.approx(np.mean(total), rel=1e-5)
