@@ -245,7 +245,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training)
 
     def _update_info_metrics(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
-        """Average each numeric ``info`` value over its episode (the paper's per-step measures)."""
+        """Average each numeric ``info`` value over its episode (the paper's per-step measures), and keep
+        its value at the episode's end as ``<key>_last`` (what a counter such as messages_sent means)."""
         keys = [
             key
             for key, value in infos[0].items()
@@ -261,10 +262,14 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         self._metric_steps += 1
         for idx in np.flatnonzero(dones):
             for key in keys:
-                buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))
-                buffer.append(self._metric_sums[key][idx] / self._metric_steps[idx])
+                self._record_metric(key, self._metric_sums[key][idx] / self._metric_steps[idx])
+                self._record_metric(f"{key}_last", infos[idx][key])
                 self._metric_sums[key][idx] = 0.0
             self._metric_steps[idx] = 0
+
+    def _record_metric(self, key: str, value: float) -> None:
+        buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))
+        buffer.append(float(value))
 
     def dump_logs(self) -> None:
         for key, values in self.ep_metric_buffer.items():
