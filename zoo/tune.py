@@ -56,6 +56,7 @@ from zoo.callbacks import REWARD, TrialEvalCallback
 from zoo.samplers import SearchSpace, sample_hyperparams
 from zoo.utils import (
     ALGOS,
+    EVAL_SEED_OFFSET,
     StoreDict,
     env_name,
     fail_orphaned_trials,
@@ -70,8 +71,6 @@ from zoo.utils import (
 
 #: Trials that hold a place under ``--max-total-trials``.
 COUNTED_STATES = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
-#: Seed of the evaluation env, offset from the training seeds so no trial evaluates on its training episodes.
-EVAL_SEED_OFFSET = 1_000_000
 
 
 class StudyFull(RuntimeError):
@@ -81,7 +80,9 @@ class StudyFull(RuntimeError):
 def make_sampler(name: str, n_startup_trials: int, seed: int | None) -> BaseSampler:
     """rl-zoo's samplers: multivariate TPE, or random search."""
     if name == "tpe":
-        return TPESampler(n_startup_trials=n_startup_trials, multivariate=True, seed=seed)
+        with warnings.catch_warnings():  # multivariate TPE is experimental in Optuna, and rl-zoo's choice
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return TPESampler(n_startup_trials=n_startup_trials, multivariate=True, seed=seed)
     return RandomSampler(seed=seed)
 
 
@@ -242,7 +243,9 @@ def print_best(study: optuna.Study, env_id: str) -> None:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--algo", choices=sorted(ALGOS), default="rmaddpg")
     parser.add_argument("--env", default="sb3_rmaddpg/SimultaneousArrival-v0", help="Gymnasium env id")
     parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
@@ -270,7 +273,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--report-dir", type=Path, default=None, help="default: the study folder")
     parser.add_argument("--seed", type=int, default=0, help="trial k trains with seed + k")
     parser.add_argument(
-        "--sampler-seed", type=int, default=None, help="for a reproducible single worker; workers need distinct ones"
+        "--sampler-seed",
+        type=int,
+        default=None,
+        help="for a reproducible single worker; workers need distinct ones",
     )
     parser.add_argument("--device", default="auto")
     parser.add_argument("--num-threads", type=int, default=None, help="torch threads per process")
@@ -297,7 +303,9 @@ def main(argv: list[str] | None = None) -> optuna.Study:
     metrics = info_metric_keys(probe)
     probe.close()
     if args.metric != REWARD and args.metric not in metrics:
-        raise SystemExit(f"--metric {args.metric!r} is neither 'reward' nor one of the env's metrics {metrics}")
+        raise SystemExit(
+            f"--metric {args.metric!r} is neither 'reward' nor one of the env's metrics {metrics}"
+        )
 
     study_dir = args.log_folder / args.algo / "studies" / args.study_name
     storage = make_storage(args.storage or str(study_dir / "journal.log"))

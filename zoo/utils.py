@@ -31,6 +31,9 @@ RUN_KEYS = frozenset({"n_timesteps", "n_envs"})
 #: Seconds between heartbeats of an RDB storage; a RUNNING trial silent for three of them is failed
 #: by the next worker that starts a trial, so a killed worker's trial does not stay RUNNING forever.
 HEARTBEAT_INTERVAL = 60
+#: Seed of evaluation envs past the training seeds (``seed + k``), so no run evaluates on its training
+#: episodes, and every trial of a study on the same ones.
+EVAL_SEED_OFFSET = 1_000_000
 
 
 def parse_value(text: str) -> Any:
@@ -130,9 +133,11 @@ def make_storage(storage: str) -> BaseStorage:
     a journal file has none, which :func:`fail_orphaned_trials` makes up for on one host.
     """
     if "://" in storage:
-        return RDBStorage(
-            storage, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=3 * HEARTBEAT_INTERVAL
-        )
+        with warnings.catch_warnings():  # the heartbeat is experimental in Optuna, and needed here
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return RDBStorage(
+                storage, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=3 * HEARTBEAT_INTERVAL
+            )
     Path(storage).parent.mkdir(parents=True, exist_ok=True)
     return JournalStorage(JournalFileBackend(storage))
 

@@ -1,0 +1,319 @@
+"""The hyperparameter zoo end to end, on tiny budgets: studies on the embedded journal storage and on a
+PostgreSQL server started here, several workers on one study, failing trials, and training from the
+hyperparameter file or from a trial."""
+
+import contextlib
+import glob
+import io
+import os
+import pwd
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+from optuna.trial import TrialState
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `zoo` is a folder of the repository, not part of the installed package
+    sys.path.insert(0, str(ROOT))
+
+from zoo import train, tune  # noqa: E402
+from zoo.utils import ALGOS, fail_orphaned_trials, make_model, make_storage, read_hyperparams  # noqa: E402
+
+ENV_ID = "sb3_rmaddpg/SimultaneousArrival-v0"
+#: Trials of a few seconds: 20-step episodes, 300 steps of 2 envs, an update every 20 steps.
+TINY = [
+    "--env-kwargs",
+    "max_steps:20",
+    "--hyperparams",
+    "n_envs:2",
+    "learning_starts:100",
+    "train_freq:20",
+    "--batch-sizes",
+    "4",
+    "8",
+    "--n-timesteps",
+    "600",
+    "--n-evaluations",
+    "2",
+    "--eval-episodes",
+    "4",
+    "--n-startup-trials",
+    "1",
+    "--num-threads",
+    "1",
+]
+FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
+
+
+def run_tune(*args: str) -> tuple[optuna.Study, str]:
+    """``zoo.tune`` in this process, with its printed output."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        study = tune.main([*TINY, *args])
+    return study, out.getvalue()
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study, str, Path]:
+    """Two trials in two threads on the default storage, minimising the per-step team distance."""
+    logs = tmp_path_factory.mktemp("logs")
+    study, out = run_tune(
+        "--n-trials", "2", "--n-jobs", "2", "--metric", "team_dist", "--log-folder", str(logs)
+    )
+    return study, out, logs
+
+
+def test_env_kwargs_are_python_literals_or_words() -> None:
+    pairs = ["observability:partial", "comm_budget:20", "max_steps:1e2", "reward:None", "x:[1, 2]"]
+    args = tune.parse_args(["--env-kwargs", *pairs])
+    assert args.env_kwargs == {
+        "observability": "partial",
+        "comm_budget": 20,
+        "max_steps": 100.0,
+        "reward": None,
+        "x": [1, 2],
+    }
+    with pytest.raises(SystemExit):
+        tune.parse_args(["--env-kwargs", "no_colon"])
+
+
+def test_tiny_study_on_the_embedded_storage(tiny_study: tuple[optuna.Study, str, Path]) -> None:
+    study, out, logs = tiny_study
+    study_dir = logs / "rmaddpg" / "studies" / f"rmaddpg-{ENV_ID.replace('/', '-')}"
+    assert (study_dir / "journal.log").is_file()
+    trials = study.get_trials(states=(TrialState.COMPLETE,))
+    assert [t.number for t in trials] == [0, 1]
+    for trial in trials:
+        assert trial.value == pytest.approx(-trial.user_attrs["eval_team_dist"])
+        assert {"learning_rate", "tau", "batch_size"} == set(trial.params)
+        assert trial.user_attrs["hyperparams"]["batch_size"] == trial.params["batch_size"]
+        assert list(trial.intermediate_values) == [1, 2]  # both evaluations were reported
+    best = study.best_trial
+    assert f"Best trial: {best.number}" in out and f"Value: {best.value}" in out
+    assert f"learning_rate: {best.params['learning_rate']}" in out
+    csv = (study_dir / "trials.csv").read_text().splitlines()
+    assert len(csv) == 3 and "user_attrs_eval_team_dist" in csv[0]
+    for png in ("optimization_history.png", "param_importances.png"):
+        assert (study_dir / png).read_bytes().startswith(b"\x89PNG")
+
+
+def test_a_worker_with_other_settings_cannot_join(tiny_study: tuple[optuna.Study, str, Path]) -> None:
+    _, _, logs = tiny_study
+    with pytest.raises(SystemExit, match="n_timesteps"):
+        run_tune("--metric", "team_dist", "--log-folder", str(logs), "--n-timesteps", "900")
+
+
+def test_diverging_and_crashing_trials_do_not_stop_the_study(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    storage = str(tmp_path / "journal.log")
+    study = optuna.create_study(study_name="faults", storage=make_storage(storage), direction="maximize")
+    study.enqueue_trial({"learning_rate": 1e30})  # Adam's first step makes the weights overflow
+
+    def crash_trial_1(algo: str, hyperparams: dict, env: object, seed: int, **kwargs: object) -> object:
+        if seed == 1:  # trial 1 (seeds are --seed 0 + trial number)
+            raise RuntimeError("simulated crash")
+        return make_model(algo, hyperparams, env, seed, **kwargs)
+
+    monkeypatch.setattr(tune, "make_model", crash_trial_1)
+    with pytest.warns(UserWarning, match="out of range"):
+        study, out = run_tune("--storage", storage, "--study-name", "faults", "--n-trials", "3")
+    pruned, failed, complete = study.trials
+    assert pruned.state == TrialState.PRUNED
+    assert pruned.user_attrs["fail_reason"].startswith("diverged: Non-finite critic loss")
+    assert failed.state == TrialState.FAIL
+    assert failed.user_attrs["fail_reason"] == "RuntimeError: simulated crash"
+    assert complete.state == TrialState.COMPLETE and study.best_trial.number == 2
+    assert complete.value == pytest.approx(complete.user_attrs["eval_reward"])
+    assert "Parameter importances skipped: 1 complete trial(s), 2 needed" in out
+
+
+def run_workers(storage: str, tmp_path: Path, max_total: int, *args: str) -> optuna.Study:
+    """Two ``python -m zoo.tune`` processes on one study at once, each with its own log folder (as on
+    two machines), each allowed all the trials, the study capped at ``max_total``."""
+    workers = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "zoo.tune",
+                *TINY,
+                *args,
+                "--storage",
+                storage,
+                "--study-name",
+                "shared",
+                "--n-trials",
+                str(max_total),
+                "--max-total-trials",
+                str(max_total),
+                "--log-folder",
+                str(tmp_path / f"worker{k}"),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for k in range(2)
+    ]
+    for worker in workers:
+        out = worker.communicate(timeout=240)[0]
+        assert worker.returncode == 0, out
+    return optuna.load_study(study_name="shared", storage=make_storage(storage))
+
+
+def assert_exactly(study: optuna.Study, n: int) -> None:
+    """``n`` trials finished, numbered 0..n-1; anything else is a surplus trial closed untrained."""
+    finished = [t for t in study.trials if t.state in FINISHED]
+    assert sorted(t.number for t in finished) == list(range(n))
+    numbers = [t.number for t in study.trials]
+    assert len(set(numbers)) == len(numbers)
+    for trial in study.trials:
+        if trial.state not in FINISHED:
+            assert trial.state == TrialState.FAIL, trial
+            assert trial.user_attrs["fail_reason"].startswith("surplus"), trial.user_attrs
+    for trial in finished:
+        assert trial.value == pytest.approx(trial.user_attrs["eval_reward"])
+
+
+def test_two_workers_share_a_journal_file(tmp_path: Path) -> None:
+    journal = str(tmp_path / "shared.log")
+    study = run_workers(journal, tmp_path, 4, "--sampler", "random", "--pruner", "halving")
+    assert_exactly(study, 4)
+
+
+def _server_binaries() -> Path | None:
+    found = sorted(glob.glob("/usr/lib/postgresql/*/bin/pg_ctl"))
+    path = found[-1] if found else shutil.which("pg_ctl")
+    return Path(path).parent if path and (Path(path).parent / "initdb").exists() else None
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def postgres_url() -> Iterator[str]:
+    """A PostgreSQL server of its own, on a free loopback port, stopped and deleted afterwards."""
+    pytest.importorskip("psycopg", reason="psycopg (v3) is needed to reach PostgreSQL")
+    bindir = _server_binaries()
+    if bindir is None:
+        pytest.skip("no PostgreSQL server binaries (initdb, pg_ctl) on this machine")
+    root = Path(tempfile.mkdtemp(prefix="zoo-pg-"))
+    as_user: list[str] = []
+    if os.geteuid() == 0:  # the server refuses to run as root
+        try:
+            account = pwd.getpwnam("postgres")
+        except KeyError:
+            pytest.skip("running as root and there is no 'postgres' user to run the server as")
+        os.chown(root, account.pw_uid, account.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    data, port = root / "data", _free_port()
+    pg_ctl = [*as_user, str(bindir / "pg_ctl"), "-D", str(data), "-w"]
+    subprocess.run(
+        [*as_user, str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "zoo", "--no-sync"],
+        check=True,
+        capture_output=True,
+    )
+    options = f"-p {port} -k {root} -c listen_addresses=127.0.0.1 -c fsync=off"
+    start = [*pg_ctl, "-l", str(root / "log"), "-o", options, "start"]
+    subprocess.run(start, check=True, capture_output=True)
+    try:
+        url = f"postgresql+psycopg://zoo@127.0.0.1:{port}/postgres"
+        # Optuna creates its tables on first use; two workers doing so at the same moment collide.
+        optuna.storages.RDBStorage(url).remove_session()
+        yield url
+    finally:
+        subprocess.run([*pg_ctl, "-m", "fast", "stop"], capture_output=True)
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def test_two_workers_share_a_postgres_server(postgres_url: str, tmp_path: Path) -> None:
+    study = run_workers(postgres_url, tmp_path, 3)
+    assert_exactly(study, 3)
+    assert study.user_attrs["config"]["env_kwargs"] == {"max_steps": 20}
+
+
+def test_a_surplus_trial_is_closed_untrained() -> None:
+    study = optuna.create_study()
+    study.ask(), study.ask()  # two trials under way in other workers
+    trained = []
+
+    def objective(trial: optuna.Trial) -> float:
+        tune.check_room(trial, 3)
+        trained.append(trial.number)
+        return 0.0
+
+    study.optimize(objective, n_trials=5, catch=(tune.StudyFull,))
+    assert trained == [2]
+    assert len(study.trials) == 4  # the worker stopped at its surplus trial
+    surplus = study.trials[3]
+    assert surplus.state == TrialState.FAIL
+    assert surplus.user_attrs["fail_reason"] == "surplus: 3 trials before it fill --max-total-trials 3"
+
+
+def test_trials_of_exited_workers_fail(tmp_path: Path) -> None:
+    study = optuna.create_study(storage=make_storage(str(tmp_path / "journal.log")))
+    exited = subprocess.Popen(["true"])
+    exited.wait()
+    orphan, alive = study.ask(), study.ask()
+    for trial, pid in ((orphan, exited.pid), (alive, os.getpid())):
+        trial.set_user_attr("host", socket.gethostname())
+        trial.set_user_attr("pid", pid)
+    assert fail_orphaned_trials(study) == [orphan.number]
+    assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.RUNNING]
+
+
+def _train(tmp_path: Path, *args: str) -> Path:
+    with contextlib.redirect_stdout(io.StringIO()):
+        return train.main(
+            [
+                "--env-kwargs",
+                "max_steps:20",
+                "--n-timesteps",
+                "160",
+                "--eval-freq",
+                "80",
+                "--eval-episodes",
+                "2",
+                "--log-folder",
+                str(tmp_path),
+                "-v",
+                "0",
+                *args,
+            ]
+        )
+
+
+def test_train_reads_the_hyperparameter_file(tmp_path: Path) -> None:
+    run = _train(tmp_path, "--hyperparams", "batch_size:4")
+    expected = {**read_hyperparams("rmaddpg", ENV_ID), "batch_size": 4, "n_timesteps": 160}
+    assert run == tmp_path / "rmaddpg" / f"{ENV_ID.replace('/', '-')}_1"
+    assert yaml.safe_load((run / "config.yml").read_text()) == expected
+    assert yaml.safe_load((run / "args.yml").read_text())["env_kwargs"] == {"max_steps": 20}
+    model = ALGOS["rmaddpg"].load(run / f"{ENV_ID.replace('/', '-')}.zip")
+    assert model.learning_rate == expected["learning_rate"] and model.batch_size == 4
+    assert list((run / "tensorboard_1").glob("events.out.tfevents.*"))
+    assert (run / "best_model.zip").is_file()
+    assert _train(tmp_path).name.endswith("_2")  # the next run gets the next folder
+
+
+def test_train_retrains_a_trial(tiny_study: tuple[optuna.Study, str, Path], tmp_path: Path) -> None:
+    study, _, logs = tiny_study
+    journal = next(logs.glob("rmaddpg/studies/*/journal.log"))
+    run = _train(tmp_path, "--trial-id", "1", "--storage", str(journal), "--study-name", study.study_name)
+    config = yaml.safe_load((run / "config.yml").read_text())
+    trial = study.trials[1]
+    assert config["learning_rate"] == trial.params["learning_rate"]
+    assert config["n_envs"] == 2 and config["n_timesteps"] == 160
