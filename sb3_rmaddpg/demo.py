@@ -64,8 +64,8 @@ def plot_results(out: Path, episode: dict[str, np.ndarray]) -> None:
         ("team distance per step", "difference per step", "messages per episode"),
     ):
         rows = progress.dropna(subset=[key])
-        ax.plot(rows["time/total_timesteps"], rows[key])
-        ax.set(title=title, xlabel="env steps")
+        ax.plot(rows["time/total_timesteps"] / 1000, rows[key])
+        ax.set(title=title, xlabel="env steps (thousands)")
         ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "learning_curve.png", dpi=120)
