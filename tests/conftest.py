@@ -142,14 +142,15 @@ class TinyParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.agents = list(self.possible_agents)
         self._t = 0
-        self._obs_space.seed(seed)
-        return {a: self._obs_space.sample() for a in self.agents}, {a: {} for a in self.agents}
+        for agent in self.agents:
+            self.observation_space(agent).seed(seed)
+        return {a: self.observation_space(a).sample() for a in self.agents}, {a: {} for a in self.agents}
 
     def step(self, actions):
         self._t += 1
         dropping = self.drop_agent_at is not None and self._t == self.drop_agent_at
         truncated = self._t == self.horizon
-        obs = {a: self._obs_space.sample() for a in self.agents}
+        obs = {a: self.observation_space(a).sample() for a in self.agents}
         rewards = dict.fromkeys(self.agents, 0.0)
         terminations = {a: dropping and a == "b" for a in self.agents}
         truncations = dict.fromkeys(self.agents, truncated)

@@ -2,7 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import TINY_NET, BoxTeamEnv, TinyParallelEnv, arrival
+import torch as th
+from conftest import TINY, TINY_NET, BoxTeamEnv, TinyParallelEnv, arrival
+from gymnasium import spaces
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
@@ -128,3 +130,57 @@ def test_evaluate_policy_passes_the_state_through():
             ret, done, start = ret + reward, terminated or truncated, np.array([False])
         total.append(ret)
     assert mean == pytest.approx(np.mean(total), rel=1e-5)
+
+
+class ThreeAgentEnv(TinyParallelEnv):
+    """Agents ``a`` and ``c`` alike, ``b`` different: groups that are not contiguous in agent order."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.possible_agents = ["a", "b", "c"]
+        self._spaces = {
+            "a": (spaces.Box(-1, 1, (2,), np.float32), spaces.Discrete(3)),
+            "b": (spaces.Box(-1, 1, (4,), np.float32), spaces.MultiDiscrete([2, 4])),
+            "c": (spaces.Box(-1, 1, (2,), np.float32), spaces.Discrete(3)),
+        }
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._spaces[agent][0]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._spaces[agent][1]
+
+
+def test_interleaved_groups_keep_agent_order():
+    model = RecurrentMADDPG("LstmPolicy", ThreeAgentEnv(), policy_kwargs=TINY_NET, seed=0)
+    policy = model.policy
+    assert policy.groups == [[0, 2], [1]]
+    obs = th.as_tensor(np.random.default_rng(0).uniform(-1, 1, (5, 8)), dtype=th.float32)
+    actions, encoding, _ = policy.act(obs, policy.initial_state(5).actor, deterministic=True)
+    # critic encodings side by side in agent order: a (3), b (2 + 4), c (3)
+    np.testing.assert_array_equal(encoding[:, 0:3].argmax(-1), actions[0])
+    np.testing.assert_array_equal(encoding[:, 3:5].argmax(-1), actions[1][:, 0])
+    np.testing.assert_array_equal(encoding[:, 5:9].argmax(-1), actions[1][:, 1])
+    np.testing.assert_array_equal(encoding[:, 9:12].argmax(-1), actions[2])
+    # each agent acts on its own columns only: changing b's observation changes only b's logits
+    logits, _ = policy.actor_logits(obs.unsqueeze(1), policy.initial_state(5).actor)
+    changed = obs.clone()
+    changed[:, 2:6] += 1.0
+    logits_changed, _ = policy.actor_logits(changed.unsqueeze(1), policy.initial_state(5).actor)
+    th.testing.assert_close(logits[0], logits_changed[0])
+    assert not th.allclose(logits[1], logits_changed[1])
+    # a state carried step by step equals one unroll of both steps: states come back in agent order
+    two_steps = th.stack([obs, changed], dim=1)
+    unrolled, final = policy.actor_logits(two_steps, policy.initial_state(5).actor)
+    _, state = policy.actor_logits(two_steps[:, :1], policy.initial_state(5).actor)
+    second, final_stepwise = policy.actor_logits(two_steps[:, 1:], state)
+    for whole, step in zip(unrolled, second):
+        th.testing.assert_close(whole[:, :, 1:], step)
+    th.testing.assert_close(final[0], final_stepwise[0])
+    # critic i's action input replaces only agent i's slot
+    own = policy.replace_own_actions(th.zeros(5, 1, 12), th.ones(5, 1, 12))
+    np.testing.assert_array_equal(own[:, 0, 0].sum(-1), [3, 6, 3])
+    np.testing.assert_array_equal(own[1, 0, 0, 3:9], 1.0)
+    learn_model = RecurrentMADDPG("LstmPolicy", ThreeAgentEnv(), policy_kwargs=TINY_NET, seed=0, **TINY)
+    learn_model.learn(40)
+    assert learn_model._n_updates > 0
