@@ -115,6 +115,8 @@ def test_n_envs_needs_something_that_makes_envs():
             "LstmPolicy with recurrent_actor=False and recurrent_critic=False has no recurrence",
         ),
         ("LstmPolicy", {"lstm_hidden_size": 0}, {}, "lstm_hidden_size must be >= 1"),
+        ("LstmPolicy", {"net_arch": {"pi": [16], "qf": [16]}}, {}, "net_arch must be a list of layer widths"),
+        ("MlpPolicy", {"net_arch": [16, 0]}, {}, r"net_arch must be a list .* got \[16, 0\]"),
         ("LstmPolicy", {"gumbel_temperature": 0.0}, {}, "gumbel_temperature must be > 0"),
         ("LstmPolicy", {}, {"hidden_state": "last"}, "hidden_state must be 'stored' or 'zero'"),
         ("LstmPolicy", {}, {"sequence_length": 0}, "sequence_length must be None"),

@@ -67,6 +67,14 @@ class RMADDPGPolicy(BasePolicy):
         )
         if lstm_hidden_size < 1:
             raise ValueError(f"lstm_hidden_size must be >= 1, got {lstm_hidden_size}")
+        # SB3's off-policy dict form (pi=..., qf=...) would be read as its keys: actors and critics share one
+        widths = [] if net_arch is None else net_arch
+        if not isinstance(widths, (list, tuple)) or not all(
+            isinstance(w, (int, np.integer)) and w >= 1 for w in widths
+        ):
+            raise ValueError(
+                f"net_arch must be a list of layer widths >= 1, shared by actors and critics; got {widths!r}"
+            )
         self.net_arch = [64] if net_arch is None else list(net_arch)
         self.lstm_hidden_size = lstm_hidden_size
         self.recurrent_actor, self.recurrent_critic = recurrent_actor, recurrent_critic
