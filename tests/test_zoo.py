@@ -5,6 +5,7 @@ hyperparameter file or from a trial."""
 import contextlib
 import glob
 import io
+import json
 import os
 import pwd
 import shutil
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `zoo` is a folder of the repository, not part of the installed package
     sys.path.insert(0, str(ROOT))
 
-from zoo import train, tune  # noqa: E402
+from zoo import compare_defaults, train, tune  # noqa: E402
 from zoo.utils import ALGOS, fail_orphaned_trials, make_model, make_storage, read_hyperparams  # noqa: E402
 
 ENV_ID = "sb3_rmaddpg/SimultaneousArrival-v0"
@@ -63,10 +64,12 @@ def run_tune(*args: str) -> tuple[optuna.Study, str]:
 
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study, str, Path]:
-    """Two trials in two threads on the default storage, minimising the per-step team distance."""
+    """Two trials in two threads on the default storage, minimising the per-step team distance (no
+    pruning, so that both complete)."""
     logs = tmp_path_factory.mktemp("logs")
     study, out = run_tune(
-        "--n-trials", "2", "--n-jobs", "2", "--metric", "team_dist", "--log-folder", str(logs)
+        *("--n-trials", "2", "--n-jobs", "2", "--metric", "team_dist", "--pruner", "none"),
+        *("--log-folder", str(logs)),
     )
     return study, out, logs
 
@@ -181,8 +184,9 @@ def assert_exactly(study: optuna.Study, n: int) -> None:
         if trial.state not in FINISHED:
             assert trial.state == TrialState.FAIL, trial
             assert trial.user_attrs["fail_reason"].startswith("surplus"), trial.user_attrs
-    for trial in finished:
-        assert trial.value == pytest.approx(trial.user_attrs["eval_reward"])
+    for trial in finished:  # the last report is the last evaluation's reward (PRUNED trials have no value)
+        last = trial.intermediate_values[max(trial.intermediate_values)]
+        assert last == pytest.approx(trial.user_attrs["eval_reward"])
 
 
 def test_two_workers_share_a_journal_file(tmp_path: Path) -> None:
@@ -317,3 +321,24 @@ def test_train_retrains_a_trial(tiny_study: tuple[optuna.Study, str, Path], tmp_
     trial = study.trials[1]
     assert config["learning_rate"] == trial.params["learning_rate"]
     assert config["n_envs"] == 2 and config["n_timesteps"] == 160
+
+
+def test_compare_defaults_measures_every_arm(tmp_path: Path) -> None:
+    output = tmp_path / "compare.json"
+    with contextlib.redirect_stdout(io.StringIO()):
+        compare_defaults.main(
+            [
+                *("--env-kwargs", "max_steps:20", "--n-timesteps", "320", "--eval-freq", "160"),
+                *("--eval-episodes", "2", "--seeds", "0", "--output", str(output)),
+                *("--arms", "tuned", "paper", "paper_values"),
+            ]
+        )
+    result = json.loads(output.read_text())
+    assert result["arms"]["paper"]["batch_size"] == 256 and result["arms"]["paper"]["sequence_length"] is None
+    for arm in ("tuned", "paper", "paper_values"):
+        (history,) = result["evaluations"][arm]
+        assert [e["timesteps"] for e in history] == [160, 320]
+        assert all("team_dist" in e for e in history)  # this evaluation's metrics, not the previous one's
+        assert result["summary"][arm]["final_team_dist"]["mean"] == history[-1]["team_dist"]
+    references = result["references"]
+    assert references["greedy_to_goal"]["team_dist"] < references["stand_still"]["team_dist"]

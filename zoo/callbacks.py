@@ -19,7 +19,8 @@ class MetricEvalCallback(EvalCallback):
     does for training episodes, so evaluations speak the paper's per-step measures and not only the
     return.
 
-    The means of the last evaluation are in ``last_metrics`` and logged as ``eval/<key>``.
+    The means of the last evaluation are in ``last_metrics`` (also for ``callback_after_eval``) and
+    logged as ``eval/<key>``.
     """
 
     def __init__(self, eval_env: VecEnv, **kwargs: Any) -> None:
@@ -42,20 +43,19 @@ class MetricEvalCallback(EvalCallback):
             for key, total in sums.items():
                 episodes = self._episode_metrics.setdefault(key, [])
                 episodes.append(total / self._steps[env_index])
-                # Recorded before EvalCallback dumps the logger, so each value lands with this evaluation.
-                self.logger.record(f"eval/{key}", float(np.mean(episodes)))
+                # Kept up to date episode by episode, so that EvalCallback's logger dump and its
+                # callback_after_eval, both run before _on_step returns, see this evaluation's means.
+                self.last_metrics[key] = float(np.mean(episodes))
+                self.logger.record(f"eval/{key}", self.last_metrics[key])
             self._running[env_index], self._steps[env_index] = {}, 0
 
     def _is_evaluation_step(self) -> bool:
         return self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
 
     def _on_step(self) -> bool:
-        if not self._is_evaluation_step():
-            return True
-        self._episode_metrics, self._running, self._steps = {}, {}, {}
-        continue_training = super()._on_step()
-        self.last_metrics = {key: float(np.mean(values)) for key, values in self._episode_metrics.items()}
-        return continue_training
+        if self._is_evaluation_step():
+            self.last_metrics, self._episode_metrics, self._running, self._steps = {}, {}, {}, {}
+        return super()._on_step()
 
 
 class TrialEvalCallback(MetricEvalCallback):

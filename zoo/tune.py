@@ -19,7 +19,7 @@ SQLAlchemy URL (``postgresql+psycopg://user@host/db``). The study is created or 
 (``load_if_exists``), so any number of processes, on any number of machines, tune one study together;
 ``--n-jobs`` adds threads in a process. Every finished trial is in the storage the moment it ends. A
 killed worker loses only its running trial, which becomes FAIL: through Optuna's heartbeat on RDB
-storages, and for a journal file when the next worker on the same host starts.
+storages, and for a journal file as soon as another worker on the same host starts or ends a trial.
 
 **Trial count.** ``--n-trials`` caps this process's trials (as in rl-zoo); ``--max-total-trials N``
 caps the study: exactly N trials end COMPLETE or PRUNED across all workers. Counted are COMPLETE,
@@ -42,6 +42,7 @@ import argparse
 import json
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,7 @@ import yaml
 from optuna.pruners import BasePruner, MedianPruner, NopPruner, SuccessiveHalvingPruner
 from optuna.samplers import BaseSampler, RandomSampler, TPESampler
 from optuna.study import MaxTrialsCallback
-from optuna.trial import TrialState
+from optuna.trial import FrozenTrial, TrialState
 
 from zoo.callbacks import REWARD, TrialEvalCallback
 from zoo.samplers import SearchSpace, sample_hyperparams
@@ -335,7 +336,10 @@ def main(argv: list[str] | None = None) -> optuna.Study:
     if orphans:
         print(f"Marked FAIL the trials of exited workers: {orphans}")
 
-    callbacks, room = [], True
+    # Before each next trial: a worker killed meanwhile must neither hold a place under the cap nor
+    # stay RUNNING (for RDB storages Optuna's heartbeat also does this, but only after a grace period).
+    callbacks: list[Callable[[optuna.Study, FrozenTrial], Any]] = [lambda s, _: fail_orphaned_trials(s)]
+    room = True
     if args.max_total_trials is not None:
         callbacks.append(MaxTrialsCallback(args.max_total_trials, states=COUNTED_STATES))
         counted = len(study.get_trials(deepcopy=False, states=COUNTED_STATES))

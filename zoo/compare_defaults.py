@@ -1,0 +1,221 @@
+"""Measure the tuned hyperparameters against the paper's defaults: team distance reached and wall-clock
+time to reach it, for the same timesteps and seeds.
+
+    python -m zoo.compare_defaults --seeds 0 1 --output zoo/reports/arrival-po20/compare_defaults.json
+
+Arms (``--arms``), all on the same ``n_envs`` batched envs, env kwargs and timesteps:
+
+* ``tuned``: the entry of ``zoo/hyperparams/rmaddpg.yml``;
+* ``paper``: ``RecurrentMADDPG``'s defaults, the paper's (Section 5.1): learning rate 0.01, tau 0.01,
+  batches of 256 whole episodes, 25600 steps before learning, an update every 100 steps of each env;
+* ``paper_values``: the tuned entry with only the paper's learning rate, tau, batch size and
+  learning starts, which separates what the study tuned from what the entry fixes by hand
+  (``sequence_length``, ``train_freq``).
+
+Every ``--eval-freq`` timesteps each run is evaluated on ``--eval-episodes`` deterministic episodes
+(the same ones for every arm and seed), recording the per-step ``team_dist`` and ``team_diff``, the
+episode reward and the wall-clock seconds since training began (evaluations included, the same number
+for every arm). Two fixed policies give the scale: standing still, and stepping greedily towards the
+goal (which the observation holds), the latter a near-floor for ``team_dist`` that ignores arriving
+together.
+"""
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_rmaddpg.envs import ENV_ID
+from sb3_rmaddpg.envs.arrival import STEP_SIZE
+from zoo.callbacks import MetricEvalCallback
+from zoo.utils import (
+    EVAL_SEED_OFFSET,
+    StoreDict,
+    make_env,
+    make_model,
+    read_hyperparams,
+    set_num_threads,
+)
+
+PAPER = {
+    "learning_rate": 0.01,
+    "tau": 0.01,
+    "batch_size": 256,
+    "learning_starts": 25_600,
+    "gamma": 0.95,
+    "train_freq": 100,
+    "gradient_steps": 1,
+    "sequence_length": None,
+}
+PAPER_VALUES = ("learning_rate", "tau", "batch_size", "learning_starts")
+
+
+def arms(tuned: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Hyperparameters of each arm; all keep the tuned entry's policy and ``n_envs``."""
+    return {
+        "tuned": tuned,
+        "paper": {**tuned, **PAPER},
+        "paper_values": {**tuned, **{key: PAPER[key] for key in PAPER_VALUES}},
+    }
+
+
+class EvalHistory(BaseCallback):
+    """Run after each evaluation of its parent ``MetricEvalCallback``: keeps that evaluation with the
+    wall-clock time since training began."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.history: list[dict[str, float]] = []
+        self._start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        parent = self.parent
+        assert isinstance(parent, MetricEvalCallback)
+        self.history.append(
+            {
+                "timesteps": self.num_timesteps,
+                "seconds": round(time.perf_counter() - self._start, 2),
+                "reward": parent.last_mean_reward,
+                **parent.last_metrics,
+            }
+        )
+        return True
+
+
+def run(
+    hyperparams: dict[str, Any], n_timesteps: int, seed: int, args: argparse.Namespace
+) -> list[dict[str, float]]:
+    """Train one arm with one seed; its evaluations."""
+    n_envs = hyperparams["n_envs"]
+    env = make_env(args.env, n_envs, seed, args.env_kwargs)
+    eval_env = make_env(args.env, args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
+    history = EvalHistory()
+    callback = MetricEvalCallback(
+        eval_env,
+        callback_after_eval=history,
+        n_eval_episodes=args.eval_episodes,
+        eval_freq=max(args.eval_freq // n_envs, 1),
+        deterministic=True,
+        verbose=0,
+    )
+    model = make_model("rmaddpg", hyperparams, env, seed)
+    model.learn(n_timesteps, callback=callback)
+    env.close()
+    eval_env.close()
+    return history.history
+
+
+def fixed_policy_metrics(args: argparse.Namespace, greedy: bool) -> dict[str, float]:
+    """Per-step ``team_dist``/``team_diff`` of standing still or of stepping towards the goal, on the
+    evaluation episodes."""
+    env = make_env(args.env, args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
+    obs = env.reset()
+    totals: dict[str, float] = {"team_dist": 0.0, "team_diff": 0.0}
+    max_steps = args.env_kwargs.get("max_steps", 100)
+    for _ in range(max_steps):
+        offset = obs[..., 2:4] - obs[..., 0:2]  # goal minus own position, (n_envs, n_agents, 2)
+        along_x = np.abs(offset[..., 0]) >= np.abs(offset[..., 1])
+        physical = np.where(along_x, np.where(offset[..., 0] > 0, 1, 2), np.where(offset[..., 1] > 0, 3, 4))
+        physical[np.abs(offset).max(axis=-1) < STEP_SIZE / 2] = 0
+        actions = np.stack([physical if greedy else np.zeros_like(physical), np.zeros_like(physical)], -1)
+        obs, _, _, infos = env.step(actions)
+        for key in totals:
+            totals[key] += float(np.mean([info[key] for info in infos]))
+    env.close()
+    return {key: total / max_steps for key, total in totals.items()}
+
+
+def summarise(runs: dict[str, list[list[dict[str, float]]]]) -> dict[str, Any]:
+    """Per arm, over seeds: final and best team distance, when the best and a common target were reached.
+
+    The target is the worst of the arms' mean final team distances: a level every arm reaches on average
+    by the end, so the time to reach it compares speed, not only the end point.
+    """
+
+    def mean_std(values: list[float]) -> dict[str, float]:
+        return {"mean": float(np.mean(values)), "std": float(np.std(values))}
+
+    finals = {arm: [seed_runs[-1]["team_dist"] for seed_runs in seeds] for arm, seeds in runs.items()}
+    target = max(float(np.mean(values)) for values in finals.values())
+    summary: dict[str, Any] = {"target_team_dist": target}
+    for arm, seeds in runs.items():
+        best = [min(history, key=lambda e: e["team_dist"]) for history in seeds]
+        reached = [
+            next((e["seconds"] for e in history if e["team_dist"] <= target), None) for history in seeds
+        ]
+        summary[arm] = {
+            "final_team_dist": mean_std(finals[arm]),
+            "final_team_diff": mean_std([history[-1]["team_diff"] for history in seeds]),
+            "final_reward": mean_std([history[-1]["reward"] for history in seeds]),
+            "best_team_dist": mean_std([e["team_dist"] for e in best]),
+            "seconds_to_best": mean_std([e["seconds"] for e in best]),
+            "seconds_to_target": reached,
+            "total_seconds": mean_std([history[-1]["seconds"] for history in seeds]),
+        }
+    return summary
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--env", default=ENV_ID)
+    parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
+    parser.add_argument(
+        "--arms", nargs="+", choices=["tuned", "paper", "paper_values"], default=["tuned", "paper"]
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--n-timesteps", type=int, default=None, help="default: the tuned entry's")
+    parser.add_argument("--eval-freq", type=int, default=8_000)
+    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--num-threads", type=int, default=1)
+    parser.add_argument("--output", type=Path, required=True)
+    args = parser.parse_args(argv)
+    set_num_threads(args.num_threads)
+
+    tuned = read_hyperparams("rmaddpg", args.env)
+    n_timesteps = args.n_timesteps or tuned["n_timesteps"]
+    configs = {arm: config for arm, config in arms(tuned).items() if arm in args.arms}
+    runs: dict[str, list[list[dict[str, float]]]] = {arm: [] for arm in configs}
+    for seed in args.seeds:  # seeds outermost, so an interrupted run still compares the arms
+        for arm, hyperparams in configs.items():
+            runs[arm].append(run(hyperparams, n_timesteps, seed, args))
+            print(f"{arm} seed {seed}: {runs[arm][-1][-1]}", flush=True)
+    result = {
+        "command": " ".join(["python -m zoo.compare_defaults", *(sys.argv[1:] if argv is None else argv)]),
+        "env": args.env,
+        "env_kwargs": args.env_kwargs,
+        "n_timesteps": n_timesteps,
+        "seeds": args.seeds,
+        "eval_episodes": args.eval_episodes,
+        "machine": f"{platform.processor() or platform.machine()}, torch {th.__version__}, "
+        f"{th.get_num_threads()} torch thread(s)",
+        "arms": {
+            arm: {key: v for key, v in config.items() if key != "n_timesteps"}
+            for arm, config in configs.items()
+        },
+        "references": {
+            "stand_still": fixed_policy_metrics(args, greedy=False),
+            "greedy_to_goal": fixed_policy_metrics(args, greedy=True),
+        },
+        "summary": summarise(runs),
+        "evaluations": runs,
+    }
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2))
+    print(json.dumps(result["summary"], indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()
