@@ -90,7 +90,8 @@ class BoxTeamEnv(gym.Env):
 class CountingEnv(gym.Env):
     """Joint-space env whose observation is ``[episode_id, t]`` for every agent, to trace replayed steps.
 
-    Episodes last ``horizon`` steps, then terminate (``terminate=True``) or truncate.
+    Episodes last ``horizon`` steps, then terminate (``terminate=True``) or truncate. The reward of step t
+    (counted from 1) is t; ``info["agent_rewards"]`` gives agent i the reward ``(i + 1) * t``.
     """
 
     def __init__(self, horizon: int = 5, terminate: bool = False, n_agents: int = 2) -> None:
@@ -111,7 +112,8 @@ class CountingEnv(gym.Env):
     def step(self, action):
         self._t += 1
         end = self._t == self.horizon
-        return self._obs(), float(self._t), end and self.terminate, end and not self.terminate, {}
+        info = {"agent_rewards": np.arange(1, self.n_agents + 1, dtype=np.float32) * self._t}
+        return self._obs(), float(self._t), end and self.terminate, end and not self.terminate, info
 
 
 class TinyParallelEnv(ParallelEnv):
