@@ -118,24 +118,36 @@ def stacked_reference():
 @pytest.mark.parametrize(
     ("make_env", "policy", "net_kwargs", "groups"),
     [
-        (lambda: simple_speaker_listener_v4.parallel_env(max_cycles=10), "LstmPolicy", {}, [[0], [1]]),
-        (
-            lambda: simple_speaker_listener_v4.parallel_env(max_cycles=10),
-            "LstmPolicy",
-            {"share_parameters": True},
-            [[0], [1]],
-        ),
         (lambda: simple_reference_v3.parallel_env(max_cycles=10), "LstmPolicy", {}, [[0, 1]]),
         (padded_speaker_listener, "LstmPolicy", {"share_parameters": True}, [[0, 1]]),
         (stacked_reference, "MlpPolicy", {}, [[0, 1]]),
     ],
-    ids=["speaker-listener", "speaker-listener-shared", "reference", "padded-shared", "frame-stack"],
+    ids=["reference", "padded-shared", "frame-stack"],
 )
 def test_mpe2_tasks(make_env, policy, net_kwargs, groups):
     model = RecurrentMADDPG(
         policy, make_env, n_envs=2, policy_kwargs={**TINY_NET, **net_kwargs}, seed=0, **TINY
     )
     assert model.policy.groups == groups
+    learn_and_check(model, 100)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_variants_learn_on_heterogeneous_speaker_listener(variant):
+    policy, net_kwargs, kwargs = VARIANTS[variant]
+    model = RecurrentMADDPG(
+        policy,
+        simple_speaker_listener_v4.parallel_env,
+        env_kwargs={"max_cycles": 10},
+        policy_kwargs={**TINY_NET, **net_kwargs},
+        seed=0,
+        **TINY,
+        **kwargs,
+    )
+    assert model.policy.joint.agents == ["listener_0", "speaker_0"]  # Dict spaces sort their keys
+    assert model.policy.groups == [[0], [1]]
+    assert model.policy.joint.obs_dims == [11, 3]
+    assert [codec.logits_dim for codec in model.policy.codecs] == [5, 3]
     learn_and_check(model, 100)
 
 
