@@ -39,6 +39,8 @@ def test_variants_learn_on_the_batched_arrival_env(variant):
         policy, arrival(2), policy_kwargs={**TINY_NET, **net_kwargs}, seed=0, **TINY, **kwargs
     )
     learn_and_check(model)
+    # arrival episodes are only ever truncated: every end bootstraps
+    assert model.replay_buffer.episode_end.any() and not model.replay_buffer.terminated.any()
     if net_kwargs.get("share_parameters"):
         assert model.policy.actors[0].head.weight.shape[0] == 1  # one actor for both agents
         assert model.policy.critic.head.weight.shape[0] == 1
@@ -130,6 +132,7 @@ def test_mpe2_tasks(make_env, policy, net_kwargs, groups):
     )
     assert model.policy.groups == groups
     learn_and_check(model, 100)
+    assert model.replay_buffer.episode_end.any() and not model.replay_buffer.terminated.any()  # max_cycles
 
 
 @pytest.mark.parametrize("variant", list(VARIANTS))
