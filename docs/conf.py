@@ -1,0 +1,41 @@
+"""Sphinx configuration for sb3-rmaddpg (reStructuredText, as Stable-Baselines3's docs).
+
+Build with ``sphinx-build -W -b html docs docs/_build/html`` from the repository root; warnings are errors.
+"""
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # document the checkout, installed or not
+
+import sb3_rmaddpg  # noqa: E402
+
+project = "sb3-rmaddpg"
+author = "sb3-rmaddpg contributors"
+copyright = "2026, sb3-rmaddpg contributors"
+version = release = sb3_rmaddpg.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+]
+
+# No intersphinx: builds must pass offline, and -W would fail on an unreachable inventory.
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+autodoc_class_signature = "separated"
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autosummary_generate = False
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "_scripts"]
+root_doc = "index"
+pygments_style = "sphinx"
+
+html_theme = "sphinx_rtd_theme"  # from the docs extra, as SB3's docs
+html_static_path = ["_static"]
+html_css_files = ["css/custom.css"]
+html_title = f"sb3-rmaddpg {release}"
