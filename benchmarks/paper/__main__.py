@@ -1,0 +1,84 @@
+"""Command line of the paper reproduction; see :mod:`benchmarks.paper`."""
+
+import argparse
+from pathlib import Path
+
+from benchmarks.paper.experiments import (
+    DEFAULT_SETTINGS,
+    EXAMPLES_CONFIG,
+    EXPERIMENTS,
+    QUICK_SETTINGS,
+    Settings,
+    runs_of,
+    sweep,
+)
+
+#: What ``all`` runs: the paper's three experiments of Section 5.2, then its example episodes.
+PAPER_EXPERIMENTS = ("observability", "maddpg-budget", "rmaddpg-budget")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.paper",
+        description="Reproduce the experiments of Wang, Everett and How (2019), R-MADDPG, on arrival.",
+    )
+    parser.add_argument(
+        "experiment",
+        choices=[*EXPERIMENTS, "examples", "all", "report"],
+        help="an experiment; 'all' runs the paper's three and its examples; 'report' only redraws",
+    )
+    parser.add_argument("--seeds", type=int, default=4, help="seeds 0..N-1 of every configuration")
+    parser.add_argument(
+        "--episodes", type=int, help=f"training episodes per run ({DEFAULT_SETTINGS.episodes})"
+    )
+    parser.add_argument("--batch-size", type=int, help=f"episodes per update ({DEFAULT_SETTINGS.batch_size})")
+    parser.add_argument("--n-envs", type=int, help=f"envs stepped together ({DEFAULT_SETTINGS.n_envs})")
+    parser.add_argument(
+        "--updates-per-episode",
+        type=float,
+        help=f"gradient steps per collected episode ({DEFAULT_SETTINGS.updates_per_episode:g})",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("benchmarks/results"), help="results go to OUT/paper"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="a smoke run of minutes, written to OUT/paper-quick"
+    )
+    parser.add_argument("--jobs", type=int, default=1, help="runs trained in parallel processes")
+    return parser.parse_args(argv)
+
+
+def settings_of(args: argparse.Namespace) -> Settings:
+    """The quick or default settings, with any setting given on the command line replaced."""
+    base = QUICK_SETTINGS if args.quick else DEFAULT_SETTINGS
+    given = {
+        "episodes": args.episodes,
+        "batch_size": args.batch_size,
+        "n_envs": args.n_envs,
+        "updates_per_episode": args.updates_per_episode,
+    }
+    return Settings(**{**base.__dict__, **{key: value for key, value in given.items() if value is not None}})
+
+
+def main(argv: list[str] | None = None) -> None:
+    # Plotting pulls in matplotlib, which the training workers never need.
+    from benchmarks.paper.plots import example_model, plot_examples, write_report
+
+    args = parse_args(argv)
+    settings = settings_of(args)
+    root = args.out / ("paper-quick" if args.quick else "paper")
+    root.mkdir(parents=True, exist_ok=True)
+    experiments = {"all": PAPER_EXPERIMENTS, "examples": (), "report": ()}.get(
+        args.experiment, (args.experiment,)
+    )
+    runs = runs_of(experiments, args.seeds)
+    if args.experiment in ("examples", "all") and EXAMPLES_CONFIG.run(0) not in runs:
+        runs.append(EXAMPLES_CONFIG.run(0))
+    sweep(runs, settings, root, args.jobs)
+    if args.experiment in ("examples", "all"):
+        plot_examples(example_model(root, settings), root / "examples.png")
+    print(f"wrote {write_report(root, settings)}")
+
+
+if __name__ == "__main__":
+    main()

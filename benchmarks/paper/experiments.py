@@ -1,0 +1,348 @@
+"""The paper's experiments as lists of runs, one training run per (configuration, seed), and the sweep.
+
+A run trains one model with SB3's ``learn()``; SB3's CSV logger writes its curve (``progress.csv``:
+``rollout/team_dist`` etc. are the algorithm's means over the last 100 episodes of each episode's
+per-step mean, the paper's measure), then a deterministic evaluation on fresh episodes is added and
+``result.json`` is written, atomically and last. A run whose ``result.json`` exists is finished, so a killed
+sweep resumes where it stopped. Runs shared by several experiments (R-MADDPG at 20 messages appears in
+three) live in one directory keyed by their configuration and are trained once.
+
+Runs go to ``<out>/paper/raw/<settings tag>/<configuration>/seed<k>/``: the tag names the training
+settings, so runs made with other settings never count as finished ones.
+"""
+
+import json
+import os
+import platform
+import time
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import stable_baselines3
+import torch as th
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+
+import sb3_rmaddpg
+from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
+from sb3_rmaddpg.common.evaluation import evaluate_metrics
+
+MAX_STEPS = 100
+#: Seed offset of the evaluation episodes, so that no run is evaluated on its training episodes.
+EVAL_SEED_OFFSET = 1_000_000
+EVAL_EPISODES = 100
+#: Per-step team distance and difference (episode means), messages per episode and the episode's return.
+MEASURES = ("team_dist", "team_diff", "messages_sent_last", "reward")
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """One of the compared learners: a policy, its flags, and how its observations are built."""
+
+    label: str
+    policy: str
+    policy_kwargs: dict[str, bool] = field(default_factory=dict)
+    frame_stack: int = 1
+    colour: str = "black"
+
+
+#: Colours as in the paper's Figure 2 (MADDPG red, R-MADDPG green, recurrent critic blue, actor orange).
+ARCHITECTURES = {
+    "maddpg": Architecture("MADDPG", "MlpPolicy", colour="tab:red"),
+    "maddpg-fs4": Architecture("MADDPG, 4 stacked frames", "MlpPolicy", frame_stack=4, colour="tab:purple"),
+    "actor": Architecture("recurrent actor", "LstmPolicy", {"recurrent_critic": False}, colour="tab:orange"),
+    "critic": Architecture("recurrent critic", "LstmPolicy", {"recurrent_actor": False}, colour="tab:blue"),
+    "rmaddpg": Architecture("R-MADDPG", "LstmPolicy", colour="tab:green"),
+}
+
+#: Replay options compared on R-MADDPG: whole episodes (the default) or 25-step sequences whose
+#: recurrent state starts from the stored state, from zeros, or from the stored state warmed by 10 steps.
+BUFFERS: dict[str, dict[str, Any]] = {
+    "episodes": {},
+    "stored": {"sequence_length": 25, "hidden_state": "stored"},
+    "zero": {"sequence_length": 25, "hidden_state": "zero"},
+    "burn-in": {"sequence_length": 25, "hidden_state": "stored", "burn_in": 10},
+}
+
+#: What the paper (Section 5.1) and the authors' code used; recorded next to ours in every config.
+PAPER_SETTINGS = {
+    "episodes": 15_000,
+    "batch_size": 256,
+    "n_envs": 1,
+    "updates_per_episode": 1.0,
+    "learning_starts_episodes": 256,
+    "learning_rate": 0.01,
+    "tau": 0.01,
+    "gamma": 0.95,
+    "buffer_size": 1_000_000,
+    "seeds": 4,
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Training settings shared by every run of a sweep (the paper's are :data:`PAPER_SETTINGS`).
+
+    :param episodes: training episodes per run
+    :param batch_size: whole episodes (or sequences) per update
+    :param n_envs: envs stepped together; ``n_envs`` episodes end between two trainings
+    :param updates_per_episode: gradient steps per collected episode (the paper: 1)
+    :param learning_starts_episodes: episodes collected before the first update
+    """
+
+    episodes: int
+    batch_size: int
+    n_envs: int = 16
+    updates_per_episode: float = 1.0
+    learning_starts_episodes: int = 256
+
+    @property
+    def tag(self) -> str:
+        """Directory name that identifies these settings."""
+        return (
+            f"ep{self.episodes}-bs{self.batch_size}-n{self.n_envs}-"
+            f"upe{self.updates_per_episode:g}-ls{self.learning_starts_episodes}"
+        )
+
+    def algorithm_kwargs(self) -> dict[str, Any]:
+        """RecurrentMADDPG's arguments for these settings (the paper's learning rate, tau, gamma)."""
+        gradient_steps = round(self.updates_per_episode * self.n_envs)
+        if gradient_steps < 1:
+            raise ValueError(
+                f"updates_per_episode={self.updates_per_episode} with n_envs={self.n_envs} gives no update"
+            )
+        return {
+            "learning_rate": 0.01,
+            "tau": 0.01,
+            "gamma": 0.95,
+            "batch_size": self.batch_size,
+            # One training per episode of every env, as the paper's one update per 100 steps.
+            "train_freq": MAX_STEPS,
+            "gradient_steps": gradient_steps,
+            "learning_starts": self.learning_starts_episodes * MAX_STEPS,
+            # Never overwrites anything in a run this long, like the paper's 1e6, without holding 1e6 rows.
+            "buffer_size": min(1_000_000, self.episodes * MAX_STEPS),
+        }
+
+
+#: Ours, chosen by a pilot on the 2-core machine (see results.md): a smaller batch of episodes and
+#: 16 batched envs, still one update per collected episode.
+DEFAULT_SETTINGS = Settings(
+    episodes=1600, batch_size=16, updates_per_episode=0.5, learning_starts_episodes=64
+)
+#: A smoke run: three batches of episodes, a few updates on the last.
+QUICK_SETTINGS = Settings(episodes=32, batch_size=8, learning_starts_episodes=16)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run: a configuration and a seed."""
+
+    arch: str
+    observability: str
+    comm_budget: int
+    seed: int
+    buffer: str = "episodes"
+
+    @property
+    def config_key(self) -> str:
+        """The configuration without the seed, e.g. ``partial-b20-rmaddpg``."""
+        suffix = "" if self.buffer == "episodes" else f"-{self.buffer}"
+        return f"{self.observability}-b{self.comm_budget}-{self.arch}{suffix}"
+
+    def directory(self, root: Path, settings: Settings) -> Path:
+        return root / "raw" / settings.tag / self.config_key / f"seed{self.seed}"
+
+
+@dataclass(frozen=True)
+class Config:
+    """A configuration of an experiment (a curve in its figure)."""
+
+    arch: str
+    observability: str
+    comm_budget: int
+    buffer: str = "episodes"
+
+    def run(self, seed: int) -> RunSpec:
+        return RunSpec(self.arch, self.observability, self.comm_budget, seed, self.buffer)
+
+    def finished(self, root: Path, settings: Settings) -> list[Path]:
+        """Directories of this configuration's finished runs, whatever their seeds."""
+        parent = self.run(0).directory(root, settings).parent
+        return sorted(path.parent for path in parent.glob("seed*/result.json"))
+
+    @property
+    def key(self) -> str:
+        return self.run(0).config_key
+
+
+#: The experiments of the paper's Section 5.2 (Figures 2-4), plus the buffer comparison.
+EXPERIMENTS: dict[str, list[Config]] = {
+    "observability": [
+        Config(arch, observability, 20) for observability in ("full", "partial") for arch in ARCHITECTURES
+    ],
+    "maddpg-budget": [Config("maddpg", "partial", b) for b in (20, 50, 100, 200)]
+    + [Config("rmaddpg", "partial", 20)],
+    "rmaddpg-budget": [Config("rmaddpg", "partial", b) for b in (0, 2, 4, 10, 20, 50, 100)],
+    "buffer": [Config("rmaddpg", "partial", 20, buffer) for buffer in BUFFERS],
+}
+#: The trained model whose episodes the examples figure shows (the paper's Figure 5: 50 messages).
+EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
+
+
+def make_env(spec: RunSpec, n_envs: int, seed: int, render_mode: str | None = None) -> VecEnv:
+    """The batched arrival env of a run, frame-stacked where its architecture says.
+
+    Frames are stacked with SB3's ``VecFrameStack`` on the batched env: for these flat observations it
+    gives the same arrays as SuperSuit's ``frame_stack_v1`` on the PettingZoo view (tests/test_paper.py
+    checks it) at a third of the collection cost, because it needs no Python env per copy.
+    """
+    env = make_arrival_vec_env(
+        n_envs,
+        seed=seed,
+        observability=spec.observability,
+        comm_budget=spec.comm_budget,
+        max_steps=MAX_STEPS,
+        reward="paper",
+        render_mode=render_mode,
+    )
+    stack = ARCHITECTURES[spec.arch].frame_stack
+    return VecFrameStack(env, stack) if stack > 1 else env
+
+
+def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
+    arch = ARCHITECTURES[spec.arch]
+    return RecurrentMADDPG(
+        arch.policy,
+        make_env(spec, settings.n_envs, seed=spec.seed),
+        policy_kwargs=arch.policy_kwargs,
+        seed=spec.seed,
+        **settings.algorithm_kwargs(),
+        **BUFFERS[spec.buffer],
+    )
+
+
+def evaluate(model: RecurrentMADDPG, spec: RunSpec, episodes: int = EVAL_EPISODES) -> dict[str, float]:
+    """Per-step team distance and difference of the greedy policy on fresh episodes, and messages sent.
+
+    The training curves (the paper's measure) follow the exploring Gumbel-softmax policy; this shows what
+    the argmax policy that would be deployed does. All episodes run side by side in one batched env.
+    """
+    env = make_env(spec, episodes, seed=EVAL_SEED_OFFSET + spec.seed)
+    metrics = evaluate_metrics(model, env, n_eval_episodes=episodes, deterministic=True)
+    return {f"eval_{key}": float(metrics[key].mean()) for key in MEASURES}
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write to a temporary file and rename it, so that a reader never sees half a file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:
+    """Everything needed to rerun ``spec`` and to compare its settings with the paper's."""
+    arch = ARCHITECTURES[spec.arch]
+    return {
+        "run": asdict(spec),
+        "config_key": spec.config_key,
+        "label": arch.label,
+        "policy": arch.policy,
+        "policy_kwargs": arch.policy_kwargs,
+        "frame_stack": arch.frame_stack,
+        "env": {
+            "observability": spec.observability,
+            "comm_budget": spec.comm_budget,
+            "max_steps": MAX_STEPS,
+            "reward": "paper",
+            "n_agents": 2,
+        },
+        "settings": asdict(settings),
+        "algorithm_kwargs": {**settings.algorithm_kwargs(), **BUFFERS[spec.buffer]},
+        "paper_settings": PAPER_SETTINGS,
+        "versions": {
+            "sb3_rmaddpg": sb3_rmaddpg.__version__,
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": th.__version__,
+            "python": platform.python_version(),
+        },
+    }
+
+
+def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
+    """Train one run and write its config, curve, model and result; return the result.
+
+    Worker processes start with one torch thread: the small networks gain nothing from more, and
+    intra-op threads spin badly on a shared machine.
+    """
+    th.set_num_threads(1)
+    directory = spec.directory(root, settings)
+    directory.mkdir(parents=True, exist_ok=True)
+    config = run_config(spec, settings)
+    write_json(directory / "config.json", config)
+    wall, cpu = time.perf_counter(), time.process_time()
+    model = make_model(spec, settings)
+    model.set_logger(configure(str(directory), ["csv"]))
+    # One log row per batch of episodes: every env ends an episode in the same step.
+    model.learn(settings.episodes * MAX_STEPS, log_interval=settings.n_envs)
+    train_wall, train_cpu = time.perf_counter() - wall, time.process_time() - cpu
+    model.logger.close()
+    model.save(directory / "model.zip")
+    buffers = model.ep_metric_buffer
+    result = {
+        **config,
+        "episodes_trained": model._episode_num,
+        "timesteps": model.num_timesteps,
+        "n_updates": model._n_updates,
+        # The paper's measure: per-step means of each of the last 100 training episodes, averaged.
+        **{key: float(np.mean(buffers[key])) for key in ("team_dist", "team_diff", "messages_sent_last")},
+        "reward": float(np.mean([info["r"] for info in model.ep_info_buffer])),
+        **evaluate(model, spec),
+        "train_wall_clock_s": train_wall,
+        "train_cpu_s": train_cpu,
+        "wall_clock_s": time.perf_counter() - wall,
+    }
+    write_json(directory / "result.json", result)
+    return result
+
+
+def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
+    return (spec.directory(root, settings) / "result.json").is_file()
+
+
+def runs_of(experiments: Iterable[str], seeds: int) -> list[RunSpec]:
+    """The distinct runs of ``experiments``, seed by seed, so that a sweep cut short holds complete
+    comparisons over its first seeds rather than every seed of its first configurations."""
+    configs = list(dict.fromkeys(config for name in experiments for config in EXPERIMENTS[name]))
+    return [config.run(seed) for seed in range(seeds) for config in configs]
+
+
+def sweep(runs: list[RunSpec], settings: Settings, root: Path, jobs: int = 1) -> None:
+    """Train every unfinished run of ``runs``, ``jobs`` at a time in spawned processes.
+
+    ``jobs=1`` trains in this process, which saves a worker's start-up (importing torch) per sweep.
+    """
+    todo = [spec for spec in runs if not is_finished(spec, settings, root)]
+    print(f"{len(runs) - len(todo)} of {len(runs)} runs already finished; training {len(todo)}", flush=True)
+
+    def report(spec: RunSpec, result: dict[str, Any]) -> None:
+        print(
+            f"done {spec.config_key} seed {spec.seed}: team_dist {result['team_dist']:.3f} "
+            f"team_diff {result['team_diff']:.3f} messages {result['messages_sent_last']:.1f} "
+            f"({result['wall_clock_s']:.0f} s)",
+            flush=True,
+        )
+
+    if jobs == 1:
+        for spec in todo:
+            report(spec, train_run(spec, settings, root))
+        return
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(train_run, spec, settings, root): spec for spec in todo}
+        for future in as_completed(futures):
+            report(futures[future], future.result())

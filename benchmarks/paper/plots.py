@@ -1,0 +1,267 @@
+"""Figures and the Markdown table of the paper reproduction, drawn from whatever runs have finished.
+
+Curves are SB3's ``progress.csv`` of each run; a configuration's line is the mean over its finished seeds
+with a band of one standard deviation, as the paper's figures. Values are costs (lower is better), where
+the paper plots their negatives as rewards.
+"""
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+
+from benchmarks.paper.experiments import (
+    ARCHITECTURES,
+    EXAMPLES_CONFIG,
+    EXPERIMENTS,
+    PAPER_SETTINGS,
+    Config,
+    Settings,
+)
+from sb3_rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg.demo import record_episode
+from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
+
+#: progress.csv columns of the curves, and their names in the loaded frame.
+CURVE_COLUMNS = {
+    "time/episodes": "episodes",
+    "rollout/team_dist": "team_dist",
+    "rollout/team_diff": "team_diff",
+    "rollout/messages_sent_last": "messages",
+    "rollout/ep_rew_mean": "reward",
+}
+MEASURE_TITLES = {"team_dist": "team distance per step", "team_diff": "difference per step"}
+#: Seeds of the example episodes: three starts of the evaluation range, fixed so the figure is reproducible.
+EXAMPLE_SEEDS = (1_000_001, 1_000_002, 1_000_003)
+
+
+def config_label(config: Config, experiment: str) -> str:
+    """The legend entry: the architecture where it varies, the budget or buffer option where they do."""
+    label = ARCHITECTURES[config.arch].label
+    if experiment in ("maddpg-budget", "rmaddpg-budget"):
+        return f"{label}, {config.comm_budget} messages"
+    if experiment == "buffer":
+        return f"{label}, buffer: {config.buffer}"
+    return label
+
+
+def load_results(root: Path, settings: Settings) -> pd.DataFrame:
+    """One row per finished run of any experiment: its ``result.json``, flattened (``run.seed``, ...)."""
+    configs = dict.fromkeys(config for configs in EXPERIMENTS.values() for config in configs)
+    runs = [directory for config in configs for directory in config.finished(root, settings)]
+    return pd.json_normalize([json.loads((directory / "result.json").read_text()) for directory in runs])
+
+
+def load_curves(root: Path, settings: Settings, configs: Sequence[Config]) -> pd.DataFrame:
+    """The curves of the finished runs of ``configs``, in long format with ``config_key`` and ``seed``."""
+    frames = [
+        pd.read_csv(directory / "progress.csv", usecols=list(CURVE_COLUMNS))
+        .rename(columns=CURVE_COLUMNS)
+        .assign(config_key=config.key, seed=directory.name)
+        for config in configs
+        for directory in config.finished(root, settings)
+    ]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["config_key"])
+
+
+def draw_band(ax: Axes, curves: pd.DataFrame, measure: str, label: str, colour: str) -> None:
+    """Mean over seeds and a one-std band; every seed logs at the same episode counts."""
+    stats = curves.groupby("episodes")[measure].agg(["mean", "std", "count"]).fillna({"std": 0.0})
+    ax.plot(stats.index, stats["mean"], color=colour, label=f"{label} ({stats['count'].max()} seeds)")
+    ax.fill_between(
+        stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"], color=colour, alpha=0.2
+    )
+
+
+def colour_of(config: Config, experiment: str, index: int, count: int) -> str:
+    """Architecture colours where architectures are compared, a colour ramp along a sweep."""
+    if experiment == "observability" or (experiment == "maddpg-budget" and config.arch == "rmaddpg"):
+        return ARCHITECTURES[config.arch].colour
+    return matplotlib.colormaps["viridis"](index / max(count - 1, 1))
+
+
+def plot_experiment(experiment: str, curves: pd.DataFrame, path: Path) -> None:
+    """The paper's layout: team distance left, difference right; for observability one row per setting."""
+    configs = EXPERIMENTS[experiment]
+    rows = ("full", "partial") if experiment == "observability" else ("partial",)
+    fig, axes = plt.subplots(len(rows), 2, figsize=(12, 4 * len(rows)), squeeze=False)
+    for row, observability in zip(axes, rows):
+        shown = [c for c in configs if c.observability == observability]
+        for ax, measure in zip(row, MEASURE_TITLES):
+            for index, config in enumerate(shown):
+                selected = curves[curves["config_key"] == config.key]
+                if len(selected):
+                    colour = colour_of(config, experiment, index, len(shown))
+                    draw_band(ax, selected, measure, config_label(config, experiment), colour)
+            ax.set(
+                title=f"{MEASURE_TITLES[measure]}, {observability} observation",
+                xlabel="training episodes",
+                ylabel=f"{MEASURE_TITLES[measure]} (lower is better)",
+            )
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def mean_std(values: pd.Series) -> str:
+    if values.count() == 0:
+        return "-"
+    if values.count() == 1:
+        return f"{values.mean():.3f}"
+    return f"{values.mean():.3f} ± {values.std():.3f}"
+
+
+def results_table(experiment: str, results: pd.DataFrame) -> str:
+    """Markdown table of the final measures of each configuration of ``experiment``, mean ± std over seeds."""
+    lines = [
+        "| configuration | seeds | team distance | difference | messages / episode "
+        "| greedy: distance | greedy: difference | greedy: messages | wall-clock / run |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for config in EXPERIMENTS[experiment]:
+        runs = results[results["config_key"] == config.key] if len(results) else results
+        if not len(runs):
+            lines.append(
+                f"| {config_label(config, experiment)} ({config.observability}) | 0 | not run |||||||"
+            )
+            continue
+        cells = [
+            f"{config_label(config, experiment)} ({config.observability})",
+            f"{len(runs)} ({', '.join(str(seed) for seed in sorted(runs['run.seed']))})",
+            *(
+                mean_std(runs[key])
+                for key in (
+                    "team_dist",
+                    "team_diff",
+                    "messages_sent_last",
+                    "eval_team_dist",
+                    "eval_team_diff",
+                    "eval_messages_sent_last",
+                )
+            ),
+            f"{runs['wall_clock_s'].mean() / 60:.1f} min",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def settings_table(settings: Settings) -> str:
+    """Ours next to the paper's, so the table says how far the reproduction is scaled down."""
+    ours = {
+        "episodes": settings.episodes,
+        "batch_size": settings.batch_size,
+        "n_envs": settings.n_envs,
+        "updates_per_episode": settings.updates_per_episode,
+        "learning_starts_episodes": settings.learning_starts_episodes,
+        **{
+            key: value
+            for key, value in settings.algorithm_kwargs().items()
+            if key in ("learning_rate", "tau", "gamma")
+        },
+        "buffer_size": settings.algorithm_kwargs()["buffer_size"],
+    }
+    lines = ["| setting | paper | this reproduction |", "|---|---|---|"]
+    lines += [f"| {key} | {PAPER_SETTINGS[key]} | {ours.get(key, '-')} |" for key in PAPER_SETTINGS]
+    return "\n".join(lines)
+
+
+def write_report(root: Path, settings: Settings) -> Path:
+    """Draw the figure of every experiment with a finished run and write ``results.md`` for all of them
+    (so a partial sweep reports what it has, and rows not run yet say so); return its path."""
+    results = load_results(root, settings)
+    sections = [
+        "# R-MADDPG paper reproduction",
+        "",
+        "Written by `python -m benchmarks.paper`; runs under "
+        f"`raw/{settings.tag}/`. Measures are costs (lower is better): *team distance* is the per-step sum "
+        "of the agents' distances to the goal and *difference* the per-step |d_0 - d_1|, each averaged over "
+        "an episode; the first three measure columns average the last 100 training episodes (the paper's "
+        "measure, exploring policy), the *greedy* columns 100 fresh evaluation episodes of the argmax "
+        "policy. "
+        "Mean ± std over seeds.",
+        "",
+        "## Settings",
+        "",
+        settings_table(settings),
+        "",
+    ]
+    if len(results):
+        sections += [
+            f"{len(results)} runs finished, {results['wall_clock_s'].sum() / 3600:.2f} h of wall-clock "
+            f"in all (training ran with one torch thread per run, sharing 2 cores with other jobs).",
+            "",
+        ]
+    for experiment, configs in EXPERIMENTS.items():
+        sections += [f"## {experiment}", ""]
+        curves = load_curves(root, settings, configs)
+        if len(curves):
+            plot_experiment(experiment, curves, root / f"{experiment}.png")
+            sections += [f"![{experiment}]({experiment}.png)", ""]
+        sections += [results_table(experiment, results), ""]
+    if (root / "examples.png").is_file():
+        sections += ["## examples", "", "![examples](examples.png)", ""]
+    path = root / "results.md"
+    path.write_text("\n".join(sections))
+    return path
+
+
+def example_model(root: Path, settings: Settings) -> RecurrentMADDPG:
+    """The trained R-MADDPG at 50 messages (seed 0) of the budget sweep."""
+    return RecurrentMADDPG.load(EXAMPLES_CONFIG.run(0).directory(root, settings) / "model.zip")
+
+
+def plot_examples(model: RecurrentMADDPG, path: Path) -> None:
+    """The paper's Figure 5: trajectories of three greedy episodes with each agent's messages marked
+    (top), and each agent's distance to the goal over time with its messages as ticks (bottom); plus a GIF
+    of the same episodes from the env's renderer, when imageio is installed."""
+    env_kwargs = {"observability": EXAMPLES_CONFIG.observability, "comm_budget": EXAMPLES_CONFIG.comm_budget}
+    episodes = [record_episode(model, env_kwargs, seed) for seed in EXAMPLE_SEEDS]
+    fig, axes = plt.subplots(2, len(episodes), figsize=(5 * len(episodes), 9), squeeze=False)
+    for column, (episode, seed) in enumerate(zip(episodes, EXAMPLE_SEEDS)):
+        top, bottom = axes[:, column]
+        positions, sent, goal = episode["positions"], episode["sent"], episode["goal"]
+        distances = np.linalg.norm(positions - goal, axis=-1)
+        for agent in range(positions.shape[1]):
+            colour = AGENT_COLOURS[agent] / 255
+            steps = np.flatnonzero(sent[:, agent]) + 1  # positions[0] is the start, before any step
+            top.plot(positions[:, agent, 0], positions[:, agent, 1], color=colour, label=f"agent {agent}")
+            top.scatter(*positions[0, agent], color=colour, marker="o", s=50)
+            top.scatter(
+                positions[steps, agent, 0], positions[steps, agent, 1], color=colour, marker="*", s=90
+            )
+            bottom.plot(distances[:, agent], color=colour, label=f"agent {agent} ({len(steps)} messages)")
+            bottom.plot(steps, distances[steps, agent], "|", color=colour, markersize=12)
+        top.scatter(*goal, color="black", marker="X", s=120, label="goal")
+        top.set(title=f"scenario {column + 1} (seed {seed}); o start, * message", aspect="equal")
+        bottom.set(title="distance to goal; | message sent", xlabel="step", ylabel="distance")
+        top.legend(fontsize=8)
+        bottom.legend(fontsize=8)
+        bottom.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    try:
+        import imageio.v3 as iio
+    except ImportError:
+        print("imageio is not installed: no GIF of the example episodes")
+        return
+    frames = [
+        np.concatenate(
+            [
+                render_frame(e["positions"][t], e["goal"], e["sent"][t - 1] if t else np.zeros(2, bool), 240)
+                for e in episodes
+            ],
+            axis=1,
+        )
+        for t in range(len(episodes[0]["positions"]))
+    ]
+    iio.imwrite(path.with_suffix(".gif"), frames, duration=100, loop=0)
