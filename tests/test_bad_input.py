@@ -185,3 +185,32 @@ def test_nan_rewards_stop_training_leaving_the_last_checkpoint_intact(tmp_path, 
     assert all(th.isfinite(p).all() for p in params_of(restored).values())
     action, _ = restored.predict(BoxTeamEnv().reset(seed=0)[0], deterministic=True)
     assert np.isfinite(action).all()
+
+
+class NaNObservationWrapper(gym.ObservationWrapper):
+    """Agent 1's observation turns NaN, to check the error names that agent."""
+
+    def observation(self, observation):
+        observation = np.array(observation, copy=True)
+        observation[1, 0] = np.nan
+        return observation
+
+
+def test_nan_observation_names_the_agent() -> None:
+    env = NaNObservationWrapper(gym.make("sb3_rmaddpg/SimultaneousArrival-v0", max_steps=5))
+    model = RecurrentMADDPG("LstmPolicy", env, policy_kwargs=TINY_NET, **TINY)
+    with pytest.raises(ValueError, match=r"Non-finite observation .* \['agent_1'\]"):
+        model.learn(10)
+
+
+def test_vec_env_rejects_copy_arguments() -> None:
+    with pytest.raises(ValueError, match="already built with 2 envs"):
+        RecurrentMADDPG("MlpPolicy", arrival(2), n_envs=4, policy_kwargs=TINY_NET, **TINY)
+
+
+def test_episodic_train_freq_needs_one_env() -> None:
+    model = RecurrentMADDPG(
+        "MlpPolicy", arrival(2), policy_kwargs=TINY_NET, **{**TINY, "train_freq": (1, "episode")}
+    )
+    with pytest.raises(ValueError, match="train_freq counted in episodes needs a single env"):
+        model.learn(20)

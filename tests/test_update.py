@@ -4,7 +4,7 @@ after burn-in) and the soft target update."""
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY, TINY_NET, VARIANTS, CountingEnv
+from conftest import TINY, TINY_NET, VARIANTS, CountingEnv, arrival
 
 from sb3_rmaddpg import RecurrentMADDPG
 
@@ -74,3 +74,17 @@ def test_targets_follow_by_polyak_averaging():
     ):
         th.testing.assert_close(new, (1 - tau) * old + tau * online)
     assert not all(th.equal(a, b) for a, b in zip(target_before, policy.critic_target.parameters()))
+
+
+def test_shared_critic_tells_agents_apart() -> None:
+    """With one shared critic, each agent's row also carries its one-hot id, so per-agent rewards
+    (as in simple_reference) get per-agent values instead of their average."""
+    model = RecurrentMADDPG(
+        "LstmPolicy", arrival(2), policy_kwargs={**TINY_NET, "share_parameters": True}, **TINY
+    )
+    obs = th.zeros(3, 5, model.policy.obs_dim)
+    actions = th.zeros(3, 5, model.policy.action_dim)
+    state = model.policy.initial_state(3).critic
+    q, _ = model.policy.q_values(obs, actions, state)
+    assert q.shape == (2, 3, 5)
+    assert not th.allclose(q[0], q[1]), "identical inputs must still give per-agent values"

@@ -24,7 +24,14 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import load_from_pkl
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+    TrainFrequencyUnit,
+)
 from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -190,6 +197,10 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         The policy acts from the first step (its own sampling explores, as the original code);
         ``learning_starts`` only delays training.
         """
+        if env.num_envs > 1 and train_freq.unit == TrainFrequencyUnit.EPISODE:
+            raise ValueError(
+                "train_freq counted in episodes needs a single env; count it in steps with n_envs > 1"
+            )
         self.policy.set_training_mode(False)
         joint = self.policy.joint
         num_collected_steps, num_collected_episodes = 0, 0
@@ -197,6 +208,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         continue_training = True
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             obs = joint.flatten_obs(self._last_obs)
+            joint.check_finite(obs)
             starts = th.as_tensor(self._last_episode_starts, device=self.device)
             states = RNNStates(*(self.policy.reset_state(state, starts) for state in self._rnn_states))
             with th.no_grad():
@@ -263,7 +275,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         for idx in np.flatnonzero(dones):
             for key in keys:
                 self._record_metric(key, self._metric_sums[key][idx] / self._metric_steps[idx])
-                self._record_metric(f"{key}_last", infos[idx][key])
+                self._record_metric(f"{key}_last", infos[idx].get(key, np.nan))
                 self._metric_sums[key][idx] = 0.0
             self._metric_steps[idx] = 0
 
@@ -361,7 +373,15 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
                 raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
         try:
             return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except (ValueError, KeyError, EOFError, RuntimeError, AssertionError) as error:
+        except (
+            ValueError,
+            KeyError,
+            EOFError,
+            RuntimeError,
+            AssertionError,
+            AttributeError,
+            TypeError,
+        ) as error:
             raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
 
     def load_replay_buffer(

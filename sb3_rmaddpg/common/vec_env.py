@@ -66,6 +66,18 @@ class JointSpaces:
     def n_agents(self) -> int:
         return len(self.agents)
 
+    def check_finite(self, flat_obs: np.ndarray) -> None:
+        """Name the agents whose observation holds NaN/inf, before it reaches a network."""
+        if np.isfinite(flat_obs).all():
+            return
+        bounds = np.cumsum([0, *self.obs_dims])
+        bad = [
+            a
+            for a, lo, hi in zip(self.agents, bounds[:-1], bounds[1:])
+            if not np.isfinite(flat_obs[:, lo:hi]).all()
+        ]
+        raise ValueError(f"Non-finite observation (NaN or inf) for agent(s) {bad}; check the env")
+
     def is_batched(self, obs: np.ndarray | dict[str, np.ndarray]) -> bool:
         """Whether ``obs`` has a leading env axis (as from a VecEnv) or is a single env's observation."""
         if self.layout == "dict":
@@ -259,6 +271,11 @@ def make_multiagent_vec_env(
     :raises ValueError: if the env is not multi-agent (see :class:`JointSpaces`).
     """
     if isinstance(env, VecEnv):
+        if n_envs not in (1, env.num_envs) or env_kwargs or vec_env_cls is not None:
+            raise ValueError(
+                "n_envs, env_kwargs and vec_env_cls apply to an env id or callable; this VecEnv is already "
+                f"built with {env.num_envs} envs"
+            )
         venv = env
     elif isinstance(env, str) or (callable(env) and not isinstance(env, (gym.Env, ParallelEnv, AECEnv))):
         factory: Any = env if isinstance(env, str) else partial(_build_env, env)

@@ -137,7 +137,12 @@ class RMADDPGPolicy(BasePolicy):
             net(len(g), joint.obs_dims[g[0]], self.codecs[gi].logits_dim, self.recurrent_actor)
             for gi, g in enumerate(groups)
         )
-        self.critic = net(joint.n_agents, self.obs_dim + self.action_dim, 1, self.recurrent_critic)
+        # A shared critic also sees which agent it values, so per-agent rewards are not averaged away.
+        agent_id_dim = joint.n_agents if self.share_parameters else 0
+        self.register_buffer("agent_ids", th.eye(joint.n_agents)[:, :agent_id_dim], persistent=False)
+        self.critic = net(
+            joint.n_agents, self.obs_dim + self.action_dim + agent_id_dim, 1, self.recurrent_critic
+        )
         self.actors_target = copy.deepcopy(self.actors)
         self.critic_target = copy.deepcopy(self.critic)
         self.actors_target.requires_grad_(False)
@@ -231,7 +236,8 @@ class RMADDPGPolicy(BasePolicy):
         n_agents = self.joint.n_agents
         if actions.dim() == 3:
             actions = actions.expand(n_agents, *actions.shape)
-        x = th.cat([obs.expand(n_agents, *obs.shape), actions], dim=-1)
+        ids = self.agent_ids.view(n_agents, 1, 1, -1).expand(-1, *obs.shape[:2], -1)
+        x = th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
         q, state = (self.critic_target if target else self.critic)(x, state)
         return q.squeeze(-1), state
 
