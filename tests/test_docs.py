@@ -34,7 +34,7 @@ DOCS = ROOT / "docs"
 TUTORIALS = sorted((DOCS / "guide").glob("*.rst"))
 
 #: Upper-case names that pages set for readers, and the values tests give them.
-TEST_SETTINGS = {"TIMESTEPS": 4_800, "EVAL_EPISODES": 4, "N_ENVS": 4}
+TEST_SETTINGS = {"TIMESTEPS": 4_800, "EVAL_EPISODES": 4, "EVAL_EVERY": 1_600, "SAVE_EVERY": 1_600}
 #: Command-line flags of tested shell blocks, and the values tests give them.
 TEST_FLAGS = {
     "--n-timesteps": "300",
