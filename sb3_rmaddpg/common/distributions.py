@@ -58,8 +58,9 @@ class CategoricalCodec(ActionCodec):
         parts = logits.split(self.nvec, dim=-1)
         if deterministic:
             choices = [part.argmax(dim=-1) for part in parts]
-        else:  # argmax of Gumbel-perturbed logits is an exact categorical sample
-            choices = [th.distributions.Categorical(logits=part).sample() for part in parts]
+        else:  # Categorical(logits=part).sample()'s own ops, without its per-call validation overhead
+            probs = [F.softmax(part - part.logsumexp(-1, keepdim=True), dim=-1) for part in parts]
+            choices = [th.multinomial(p.flatten(0, -2), 1, True).view(p.shape[:-1]) for p in probs]
         encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
         return th.stack(choices, dim=-1), encoding
 

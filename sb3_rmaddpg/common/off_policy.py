@@ -209,8 +209,10 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             obs = joint.flatten_obs(self._last_obs)
             joint.check_finite(obs)
-            starts = th.as_tensor(self._last_episode_starts, device=self.device)
-            states = RNNStates(*(self.policy.reset_state(state, starts) for state in self._rnn_states))
+            states = self._rnn_states
+            if self._last_episode_starts.any():  # else the reset would multiply every state by one
+                starts = th.as_tensor(self._last_episode_starts, device=self.device)
+                states = RNNStates(*(self.policy.reset_state(state, starts) for state in states))
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.device)
                 actions, encoding, actor_state = self.policy.act(
