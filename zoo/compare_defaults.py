@@ -14,10 +14,11 @@ Arms (``--arms``), all on the same ``n_envs`` batched envs, env kwargs and times
 
 Every ``--eval-freq`` timesteps each run is evaluated on ``--eval-episodes`` deterministic episodes
 (the same ones for every arm and seed), recording the per-step ``team_dist`` and ``team_diff``, the
-episode reward and the wall-clock seconds since training began (evaluations included, the same number
-for every arm). Two fixed policies give the scale: standing still, and stepping greedily towards the
-goal (which the observation holds), the latter a near-floor for ``team_dist`` that ignores arriving
-together.
+episode reward and the wall-clock and CPU seconds since training began (evaluations included, the same
+number for every arm). On a shared machine the CPU seconds are the steadier measure of cost: wall-clock
+also counts the time other processes held the cores. Two fixed policies give the scale: standing
+still, and stepping greedily towards the goal (which the observation holds), the latter a near-floor
+for ``team_dist`` that ignores arriving together.
 """
 
 import argparse
@@ -73,10 +74,10 @@ class EvalHistory(BaseCallback):
     def __init__(self) -> None:
         super().__init__()
         self.history: list[dict[str, float]] = []
-        self._start = time.perf_counter()
+        self._start, self._cpu_start = time.perf_counter(), time.process_time()
 
     def _on_training_start(self) -> None:
-        self._start = time.perf_counter()
+        self._start, self._cpu_start = time.perf_counter(), time.process_time()
 
     def _on_step(self) -> bool:
         parent = self.parent
@@ -85,6 +86,7 @@ class EvalHistory(BaseCallback):
             {
                 "timesteps": self.num_timesteps,
                 "seconds": round(time.perf_counter() - self._start, 2),
+                "cpu_seconds": round(time.process_time() - self._cpu_start, 2),
                 "reward": parent.last_mean_reward,
                 **parent.last_metrics,
             }
@@ -161,6 +163,7 @@ def summarise(runs: dict[str, list[list[dict[str, float]]]]) -> dict[str, Any]:
             "seconds_to_best": mean_std([e["seconds"] for e in best]),
             "seconds_to_target": reached,
             "total_seconds": mean_std([history[-1]["seconds"] for history in seeds]),
+            "total_cpu_seconds": mean_std([history[-1]["cpu_seconds"] for history in seeds]),
         }
     return summary
 

@@ -1,11 +1,18 @@
 # R-MADDPG (LstmPolicy: recurrent actors and critics), keyed by env id as in rl-baselines3-zoo.
 # n_timesteps and n_envs shape the run; every other key goes to RecurrentMADDPG(...).
+#
+# SimultaneousArrival-v0: learning_rate, tau and batch_size are trial 15 of the study
+# zoo/reports/arrival-po20 (observability:partial comm_budget:20, the env's defaults; 16 trials of
+# 64000 steps on 2 shared CPU cores, one seed per trial: a small, noisy search). The other values were
+# fixed by hand for that budget, not tuned: 25-step sequences and an update every 25 steps of each env,
+# since whole 100-step episodes cost ~8x more per update on a CPU and too few updates fit in the budget.
+# See zoo/reports/arrival-po20/README.md for the comparison with the paper's defaults.
 sb3_rmaddpg/SimultaneousArrival-v0:
-  n_timesteps: 80000
+  n_timesteps: 64000
   policy: LstmPolicy
   n_envs: 8
-  learning_rate: 0.01
-  tau: 0.01
+  learning_rate: 0.006604692592061718
+  tau: 0.027749777720466107
   batch_size: 32
   learning_starts: 1600
   gamma: 0.95
