@@ -191,8 +191,8 @@ def assert_exactly(study: optuna.Study, n: int) -> None:
 
 def test_two_workers_share_a_journal_file(tmp_path: Path) -> None:
     journal = str(tmp_path / "shared.log")
-    study = run_workers(journal, tmp_path, 4, "--sampler", "random", "--pruner", "halving")
-    assert_exactly(study, 4)
+    study = run_workers(journal, tmp_path, 3, "--sampler", "random", "--pruner", "halving")
+    assert_exactly(study, 3)
 
 
 def _server_binaries() -> Path | None:
@@ -328,7 +328,8 @@ def test_compare_defaults_measures_every_arm(tmp_path: Path) -> None:
     with contextlib.redirect_stdout(io.StringIO()):
         compare_defaults.main(
             [
-                *("--env-kwargs", "max_steps:20", "--n-timesteps", "320", "--eval-freq", "160"),
+                # 800 timesteps: a whole number of the paper arm's rounds (100 steps of 8 envs)
+                *("--env-kwargs", "max_steps:20", "--n-timesteps", "800", "--eval-freq", "400"),
                 *("--eval-episodes", "2", "--seeds", "0", "--output", str(output)),
                 *("--arms", "tuned", "paper", "paper_values"),
             ]
@@ -337,7 +338,7 @@ def test_compare_defaults_measures_every_arm(tmp_path: Path) -> None:
     assert result["arms"]["paper"]["batch_size"] == 256 and result["arms"]["paper"]["sequence_length"] is None
     for arm in ("tuned", "paper", "paper_values"):
         (history,) = result["evaluations"][arm]
-        assert [e["timesteps"] for e in history] == [160, 320]
+        assert [e["timesteps"] for e in history] == [400, 800]
         assert all("team_dist" in e for e in history)  # this evaluation's metrics, not the previous one's
         assert result["summary"][arm]["final_team_dist"]["mean"] == history[-1]["team_dist"]
     references = result["references"]

@@ -12,6 +12,9 @@ Arms (``--arms``), all on the same ``n_envs`` batched envs, env kwargs and times
   learning starts, which separates what the study tuned from what the entry fixes by hand
   (``sequence_length``, ``train_freq``).
 
+SB3 collects whole ``train_freq`` rounds, so runs stop at the first multiple of ``train_freq * n_envs``
+(800 for the paper arm) at or past ``--n-timesteps``: choose a multiple for equal budgets.
+
 Every ``--eval-freq`` timesteps each run is evaluated on ``--eval-episodes`` deterministic episodes
 (the same ones for every arm and seed), recording the per-step ``team_dist`` and ``team_diff``, the
 episode reward and the wall-clock and CPU seconds since training began (evaluations included, the same
