@@ -106,7 +106,11 @@ def measure(steps: int, repeats: int) -> list[dict[str, Any]]:
             start = time.perf_counter()
             run()
             result["repeats"].append(steps * result["n_envs"] * N_AGENTS / (time.perf_counter() - start))
-    return [{**result, "agent_steps_per_s": statistics.median(result["repeats"])} for result, _ in runs]
+    # The best repeat is kept too: on a shared machine it is the figure least disturbed by others' work.
+    return [
+        {**result, "agent_steps_per_s": statistics.median(result["repeats"]), "best": max(result["repeats"])}
+        for result, _ in runs
+    ]
 
 
 def machine_info() -> dict[str, Any]:
@@ -133,9 +137,11 @@ def main() -> None:
     args = parser.parse_args()
 
     results = measure(args.steps, args.repeats)
-    print(f"{'view':<12}{'n_envs':>8}{'agent-steps/s':>16}")
+    print(f"{'view':<12}{'n_envs':>8}{'median agent-steps/s':>22}{'best':>14}")
     for result in results:
-        print(f"{result['view']:<12}{result['n_envs']:>8}{result['agent_steps_per_s']:>16,.0f}")
+        print(
+            f"{result['view']:<12}{result['n_envs']:>8}{result['agent_steps_per_s']:>22,.0f}{result['best']:>14,.0f}"
+        )
 
     reached = {
         result["view"]: result["agent_steps_per_s"] >= TARGET["agent_steps_per_s"]
