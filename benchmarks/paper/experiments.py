@@ -130,12 +130,12 @@ class Settings:
         }
 
 
-#: Ours, chosen by a pilot on the 2-core machine (see results.md): a smaller batch of episodes and
-#: 16 batched envs, still one update per collected episode.
+#: Ours, chosen by a pilot on the shared 2-core machine (see results.md): 16 batched envs, batches of 16
+#: episodes, one update per two collected episodes, 1600 episodes: 768 updates, minutes per run.
 DEFAULT_SETTINGS = Settings(
     episodes=1600, batch_size=16, updates_per_episode=0.5, learning_starts_episodes=64
 )
-#: A smoke run: three batches of episodes, a few updates on the last.
+#: A smoke run: two batches of 16 episodes, 16 updates after the second.
 QUICK_SETTINGS = Settings(episodes=32, batch_size=8, learning_starts_episodes=16)
 
 
@@ -195,7 +195,7 @@ EXPERIMENTS: dict[str, list[Config]] = {
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 
 
-def make_env(spec: RunSpec, n_envs: int, seed: int, render_mode: str | None = None) -> VecEnv:
+def make_env(spec: RunSpec, n_envs: int, seed: int) -> VecEnv:
     """The batched arrival env of a run, frame-stacked where its architecture says.
 
     Frames are stacked with SB3's ``VecFrameStack`` on the batched env: for these flat observations it
@@ -209,10 +209,18 @@ def make_env(spec: RunSpec, n_envs: int, seed: int, render_mode: str | None = No
         comm_budget=spec.comm_budget,
         max_steps=MAX_STEPS,
         reward="paper",
-        render_mode=render_mode,
     )
     stack = ARCHITECTURES[spec.arch].frame_stack
     return VecFrameStack(env, stack) if stack > 1 else env
+
+
+def algorithm_kwargs(spec: RunSpec, settings: Settings) -> dict[str, Any]:
+    """The settings' arguments with the run's replay option. Sequences shorter than an episode come in
+    proportionally larger batches, so that every option trains on as many steps per update."""
+    kwargs = {**settings.algorithm_kwargs(), **BUFFERS[spec.buffer]}
+    if kwargs.get("sequence_length"):
+        kwargs["batch_size"] = settings.batch_size * MAX_STEPS // kwargs["sequence_length"]
+    return kwargs
 
 
 def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
@@ -222,8 +230,7 @@ def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
         make_env(spec, settings.n_envs, seed=spec.seed),
         policy_kwargs=arch.policy_kwargs,
         seed=spec.seed,
-        **settings.algorithm_kwargs(),
-        **BUFFERS[spec.buffer],
+        **algorithm_kwargs(spec, settings),
     )
 
 
@@ -263,7 +270,7 @@ def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:
             "n_agents": 2,
         },
         "settings": asdict(settings),
-        "algorithm_kwargs": {**settings.algorithm_kwargs(), **BUFFERS[spec.buffer]},
+        "algorithm_kwargs": algorithm_kwargs(spec, settings),
         "paper_settings": PAPER_SETTINGS,
         "versions": {
             "sb3_rmaddpg": sb3_rmaddpg.__version__,

@@ -74,24 +74,51 @@ def load_curves(root: Path, settings: Settings, configs: Sequence[Config]) -> pd
 def draw_band(ax: Axes, curves: pd.DataFrame, measure: str, label: str, colour: str) -> None:
     """Mean over seeds and a one-std band; every seed logs at the same episode counts."""
     stats = curves.groupby("episodes")[measure].agg(["mean", "std", "count"]).fillna({"std": 0.0})
-    ax.plot(stats.index, stats["mean"], color=colour, label=f"{label} ({stats['count'].max()} seeds)")
+    ax.plot(stats.index, stats["mean"], color=colour, label=f"{label} (n={stats['count'].max()})")
     ax.fill_between(
         stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"], color=colour, alpha=0.2
     )
 
 
 def colour_of(config: Config, experiment: str, index: int, count: int) -> str:
-    """Architecture colours where architectures are compared, a colour ramp along a sweep."""
-    if experiment == "observability" or (experiment == "maddpg-budget" and config.arch == "rmaddpg"):
+    """Architecture colours where architectures are compared; along a sweep, a ramp (of reds for MADDPG,
+    whose reference R-MADDPG keeps its green)."""
+    if experiment == "observability" or (config.arch == "rmaddpg" and experiment == "maddpg-budget"):
         return ARCHITECTURES[config.arch].colour
-    return matplotlib.colormaps["viridis"](index / max(count - 1, 1))
+    ramp = "Reds" if experiment == "maddpg-budget" else "viridis"
+    return matplotlib.colormaps[ramp](0.35 + 0.65 * index / max(count - 1, 1))
 
 
-def plot_experiment(experiment: str, curves: pd.DataFrame, path: Path) -> None:
-    """The paper's layout: team distance left, difference right; for observability one row per setting."""
+def plot_over_budget(ax: Axes, experiment: str, results: pd.DataFrame) -> None:
+    """The paper's Figure 4: final measures (last 100 training episodes) against the budget, per
+    architecture, mean and std over seeds."""
+    keys = [config.key for config in EXPERIMENTS[experiment]]
+    runs = results[results["config_key"].isin(keys)]
+    for (arch, measure), style in zip(
+        [(arch, measure) for arch in runs["run.arch"].unique() for measure in MEASURE_TITLES], "os^v"
+    ):
+        stats = runs[runs["run.arch"] == arch].groupby("run.comm_budget")[measure].agg(["mean", "std"])
+        label = f"{ARCHITECTURES[arch].label}: {MEASURE_TITLES[measure]}"
+        ax.errorbar(
+            stats.index, stats["mean"], yerr=stats["std"].fillna(0.0), marker=style, capsize=3, label=label
+        )
+    ax.set_xscale("symlog", linthresh=2)
+    budgets = sorted(runs["run.comm_budget"].unique())
+    ax.set_xticks(budgets, [str(budget) for budget in budgets])
+    ax.set(
+        title="last 100 episodes over the budget", xlabel="messages per episode (budget)", ylabel="per step"
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def plot_experiment(experiment: str, curves: pd.DataFrame, results: pd.DataFrame, path: Path) -> None:
+    """The paper's layout: team distance left, difference right; for observability one row per setting,
+    for the budget sweeps a third panel over the budget."""
     configs = EXPERIMENTS[experiment]
     rows = ("full", "partial") if experiment == "observability" else ("partial",)
-    fig, axes = plt.subplots(len(rows), 2, figsize=(12, 4 * len(rows)), squeeze=False)
+    columns = 3 if experiment.endswith("-budget") else 2
+    fig, axes = plt.subplots(len(rows), columns, figsize=(6 * columns, 4 * len(rows)), squeeze=False)
     for row, observability in zip(axes, rows):
         shown = [c for c in configs if c.observability == observability]
         for ax, measure in zip(row, MEASURE_TITLES):
@@ -106,7 +133,10 @@ def plot_experiment(experiment: str, curves: pd.DataFrame, path: Path) -> None:
                 ylabel=f"{MEASURE_TITLES[measure]} (lower is better)",
             )
             ax.grid(alpha=0.3)
-        row[0].legend(fontsize=8)
+        if row[0].lines:
+            row[0].legend(fontsize=8)
+    if columns == 3:
+        plot_over_budget(axes[0, 2], experiment, results)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -204,7 +234,7 @@ def write_report(root: Path, settings: Settings) -> Path:
         sections += [f"## {experiment}", ""]
         curves = load_curves(root, settings, configs)
         if len(curves):
-            plot_experiment(experiment, curves, root / f"{experiment}.png")
+            plot_experiment(experiment, curves, results, root / f"{experiment}.png")
             sections += [f"![{experiment}]({experiment}.png)", ""]
         sections += [results_table(experiment, results), ""]
     if (root / "examples.png").is_file():
@@ -241,7 +271,8 @@ def plot_examples(model: RecurrentMADDPG, path: Path) -> None:
             bottom.plot(distances[:, agent], color=colour, label=f"agent {agent} ({len(steps)} messages)")
             bottom.plot(steps, distances[steps, agent], "|", color=colour, markersize=12)
         top.scatter(*goal, color="black", marker="X", s=120, label="goal")
-        top.set(title=f"scenario {column + 1} (seed {seed}); o start, * message", aspect="equal")
+        top.set(title=f"scenario {column + 1} (seed {seed}); o start, * message")
+        top.set_aspect("equal", adjustable="datalim")
         bottom.set(title="distance to goal; | message sent", xlabel="step", ylabel="distance")
         top.legend(fontsize=8)
         bottom.legend(fontsize=8)
