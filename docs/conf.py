@@ -6,6 +6,9 @@ Build with ``sphinx-build -W -b html docs docs/_build/html`` from the repository
 import sys
 from pathlib import Path
 
+from sphinx.application import Sphinx
+from sphinx.util.docstrings import prepare_docstring
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # document the checkout, installed or not
 
@@ -18,7 +21,6 @@ version = release = sb3_rmaddpg.__version__
 
 extensions = [
     "sphinx.ext.autodoc",
-    "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
 ]
@@ -26,11 +28,11 @@ extensions = [
 # No intersphinx: builds must pass offline, and -W would fail on an unreachable inventory.
 autodoc_member_order = "bysource"
 autodoc_typehints = "signature"
-autodoc_class_signature = "separated"
-autodoc_default_options = {"members": True, "show-inheritance": True}
-autosummary_generate = False
+autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": True}
+# Only this package's own docstrings: Gymnasium's ``Env.step`` docstring, inherited by the envs' ``step``,
+# is not valid reStructuredText and would fail the -W build.
+autodoc_inherit_docstrings = False
 
-templates_path = ["_templates"]
 exclude_patterns = ["_build", "_scripts"]
 root_doc = "index"
 pygments_style = "sphinx"
@@ -39,3 +41,16 @@ html_theme = "sphinx_rtd_theme"  # from the docs extra, as SB3's docs
 html_static_path = ["_static"]
 html_css_files = ["css/custom.css"]
 html_title = f"sb3-rmaddpg {release}"
+
+
+def drop_type_docstrings(
+    app: Sphinx, what: str, name: str, obj: object, options: dict, lines: list[str]
+) -> None:
+    """A constant without a ``#:`` comment would show its type's docstring (``str``, ``tuple``, ...)."""
+    type_doc = type(obj).__doc__
+    if what == "data" and type_doc and lines == prepare_docstring(type_doc):
+        lines.clear()
+
+
+def setup(app: Sphinx) -> None:
+    app.connect("autodoc-process-docstring", drop_type_docstrings)

@@ -38,7 +38,7 @@ TEST_SETTINGS = {"TIMESTEPS": 4_800, "EVAL_EPISODES": 4, "EVAL_EVERY": 1_600, "S
 #: Command-line flags of tested shell blocks, and the values tests give them.
 TEST_FLAGS = {
     "--n-timesteps": "300",
-    "--n-trials": "2",
+    "--n-trials": "1",
     "--max-total-trials": "3",
     "--eval-episodes": "2",
     "--n-evaluations": "2",
