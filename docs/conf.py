@@ -11,6 +11,7 @@ from sphinx.util.docstrings import prepare_docstring
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # document the checkout, installed or not
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))
 
 import sb3_rmaddpg  # noqa: E402
 
@@ -23,7 +24,10 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
+    "myst_parser",  # only to include the benchmarks' Markdown reports
+    "benchmark_tables",  # docs/_ext: tables of the speed benchmarks' JSON
 ]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 
 # No intersphinx: builds must pass offline, and -W would fail on an unreachable inventory.
 autodoc_member_order = "bysource"
@@ -33,7 +37,7 @@ autodoc_default_options = {"members": True, "undoc-members": True, "show-inherit
 # is not valid reStructuredText and would fail the -W build.
 autodoc_inherit_docstrings = False
 
-exclude_patterns = ["_build", "_scripts"]
+exclude_patterns = ["_build", "_scripts", "_ext"]
 root_doc = "index"
 pygments_style = "sphinx"
 

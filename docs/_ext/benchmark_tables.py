@@ -1,0 +1,118 @@
+"""Tables of the speed benchmarks, read from their JSON files at build time so the page never drifts from
+the committed results.
+
+    .. env-speed-table:: ../../benchmarks/results/env_speed.json
+    .. train-speed-table:: ../../benchmarks/results/train_speed.json
+
+A path is relative to the page; the page is rebuilt when the file changes.
+"""
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+from docutils import nodes
+from sphinx.application import Sphinx
+from sphinx.util.docutils import SphinxDirective
+
+
+def list_table(header: list[str], rows: list[list[str]]) -> str:
+    """reStructuredText of a list-table with one header row."""
+    lines = [".. list-table::", "   :header-rows: 1", ""]
+    for row in [header, *rows]:
+        lines += [f"   * - {row[0]}", *(f"     - {cell}" for cell in row[1:])]
+    return "\n".join(lines)
+
+
+def machine_line(machine: dict[str, Any]) -> str:
+    """Where and when a benchmark ran, with the load it ran under (the cores are shared)."""
+    versions = ", ".join(
+        f"{name.removesuffix('_version')} {value}"
+        for name, value in machine.items()
+        if name.endswith("_version")
+    )
+    return (
+        f"Measured {machine['date'][:16].replace('T', ' ')} UTC on {machine['usable_cpus']} usable CPUs "
+        f"({machine['processor']}, one-minute load average {machine['load_average_1min']:.1f} at the start); "
+        f"Python {machine['python']}, {versions}."
+    )
+
+
+def env_speed_text(data: dict[str, Any]) -> str:
+    """``benchmarks/env_speed.py``: agent-steps per second of every view and batch size."""
+    rows = [
+        [
+            f"``{result['view']}``",
+            str(result["n_envs"]),
+            f"{result['agent_steps_per_s']:,.0f}",
+            f"{result['best']:,.0f}",
+        ]
+        for result in data["results"]
+    ]
+    target = data["target"]
+    reached = ", ".join(f"``{view}`` {'yes' if ok else 'no'}" for view, ok in data["target_reached"].items())
+    return "\n\n".join(
+        [
+            machine_line(data["machine"]),
+            list_table(["view", "envs", "agent-steps/s (median)", "best repeat"], rows),
+            f"Target: {target['agent_steps_per_s']:,.0f} agent-steps/s for ``{target['view']}`` at "
+            f"{target['n_envs']} envs with {data['n_agents']} agents; reached: {reached}.",
+        ]
+    )
+
+
+def train_speed_text(data: dict[str, Any]) -> str:
+    """``benchmarks/train_speed.py``: env steps per second of training, and where the time goes."""
+    arrival = [
+        [
+            f"``{run['policy']}``",
+            str(run["n_envs"]),
+            f"{run['steps_per_s']:,.0f}",
+            *(f"{run[f'{part}_fraction']:.0%}" for part in ("env", "update", "other")),
+        ]
+        for run in data["arrival"]
+    ]
+    spread = data["simple_spread"]
+    learners = [
+        [
+            f"``{name}``",
+            f"{summary['steps_per_s']:,.0f}",
+            f"{summary['train_return']:.1f}",
+            f"{summary['eval_return']:.1f}",
+        ]
+        for name, summary in spread["summary"].items()
+    ]
+    return "\n\n".join(
+        [
+            machine_line(data["machine"]),
+            f"The arrival task, batches of {data['settings']['arrival_batch_episodes']} episodes, one update "
+            "per 100 env steps (time shares of the whole run):",
+            list_table(["policy", "envs", "env steps/s", "env", "update", "other"], arrival),
+            f"mpe2 ``simple_spread_v3``, {spread['steps']:,} steps, seeds {spread['seeds']}; a random "
+            f"policy's evaluation return is {spread['random_eval_return']:.1f}:",
+            list_table(
+                ["learner", "env steps/s", "training return (last episodes)", "evaluation return"], learners
+            ),
+        ]
+    )
+
+
+def json_table(render: Callable[[dict[str, Any]], str]) -> type[SphinxDirective]:
+    """A directive that reads the JSON file named by its argument and shows ``render``'s text of it."""
+
+    class JsonTable(SphinxDirective):
+        required_arguments = 1
+
+        def run(self) -> list[nodes.Node]:
+            relative, absolute = self.env.relfn2path(self.arguments[0])
+            self.env.note_dependency(relative)
+            with open(absolute, encoding="utf-8") as file:
+                return self.parse_text_to_nodes(render(json.load(file)))
+
+    return JsonTable
+
+
+def setup(app: Sphinx) -> dict[str, Any]:
+    app.add_directive("env-speed-table", json_table(env_speed_text))
+    app.add_directive("train-speed-table", json_table(train_speed_text))
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
