@@ -21,7 +21,8 @@ episode reward and the wall-clock and CPU seconds since training began (evaluati
 number for every arm). On a shared machine the CPU seconds are the steadier measure of cost: wall-clock
 also counts the time other processes held the cores. Two fixed policies give the scale: standing
 still, and stepping greedily towards the goal (which the observation holds), the latter a near-floor
-for ``team_dist`` that ignores arriving together.
+for ``team_dist`` that ignores arriving together. The time to reach a team distance is measured to
+the first evaluation that beats standing still: ``seconds_to_target``.
 """
 
 import argparse
@@ -140,31 +141,31 @@ def fixed_policy_metrics(args: argparse.Namespace, greedy: bool) -> dict[str, fl
     return {key: total / max_steps for key, total in totals.items()}
 
 
-def summarise(runs: dict[str, list[list[dict[str, float]]]]) -> dict[str, Any]:
-    """Per arm, over seeds: final and best team distance, when the best and a common target were reached.
+def summarise(runs: dict[str, list[list[dict[str, float]]]], target: float) -> dict[str, Any]:
+    """Per arm, over seeds: final and best team distance, and the wall-clock and CPU seconds to first
+    reach the best and ``target``.
 
-    The target is the worst of the arms' mean final team distances: a level every arm reaches on average
-    by the end, so the time to reach it compares speed, not only the end point.
+    Times to the target are listed per seed, ``None`` where a run never got there.
     """
 
     def mean_std(values: list[float]) -> dict[str, float]:
         return {"mean": float(np.mean(values)), "std": float(np.std(values))}
 
-    finals = {arm: [seed_runs[-1]["team_dist"] for seed_runs in seeds] for arm, seeds in runs.items()}
-    target = max(float(np.mean(values)) for values in finals.values())
+    def first_below(history: list[dict[str, float]], key: str) -> float | None:
+        return next((e[key] for e in history if e["team_dist"] <= target), None)
+
     summary: dict[str, Any] = {"target_team_dist": target}
     for arm, seeds in runs.items():
         best = [min(history, key=lambda e: e["team_dist"]) for history in seeds]
-        reached = [
-            next((e["seconds"] for e in history if e["team_dist"] <= target), None) for history in seeds
-        ]
         summary[arm] = {
-            "final_team_dist": mean_std(finals[arm]),
+            "final_team_dist": mean_std([history[-1]["team_dist"] for history in seeds]),
             "final_team_diff": mean_std([history[-1]["team_diff"] for history in seeds]),
             "final_reward": mean_std([history[-1]["reward"] for history in seeds]),
             "best_team_dist": mean_std([e["team_dist"] for e in best]),
             "seconds_to_best": mean_std([e["seconds"] for e in best]),
-            "seconds_to_target": reached,
+            "cpu_seconds_to_best": mean_std([e["cpu_seconds"] for e in best]),
+            "seconds_to_target": [first_below(history, "seconds") for history in seeds],
+            "cpu_seconds_to_target": [first_below(history, "cpu_seconds") for history in seeds],
             "total_seconds": mean_std([history[-1]["seconds"] for history in seeds]),
             "total_cpu_seconds": mean_std([history[-1]["cpu_seconds"] for history in seeds]),
         }
@@ -197,6 +198,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for arm, hyperparams in configs.items():
             runs[arm].append(run(hyperparams, n_timesteps, seed, args))
             print(f"{arm} seed {seed}: {runs[arm][-1][-1]}", flush=True)
+    references = {
+        "stand_still": fixed_policy_metrics(args, greedy=False),
+        "greedy_to_goal": fixed_policy_metrics(args, greedy=True),
+    }
     result = {
         "command": " ".join(["python -m zoo.compare_defaults", *(sys.argv[1:] if argv is None else argv)]),
         "env": args.env,
@@ -210,11 +215,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             arm: {key: v for key, v in config.items() if key != "n_timesteps"}
             for arm, config in configs.items()
         },
-        "references": {
-            "stand_still": fixed_policy_metrics(args, greedy=False),
-            "greedy_to_goal": fixed_policy_metrics(args, greedy=True),
-        },
-        "summary": summarise(runs),
+        "references": references,
+        "summary": summarise(runs, target=references["stand_still"]["team_dist"]),
         "evaluations": runs,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
