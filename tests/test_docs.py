@@ -36,14 +36,7 @@ TUTORIALS = sorted((DOCS / "guide").glob("*.rst"))
 #: Upper-case names that pages set for readers, and the values tests give them.
 TEST_SETTINGS = {"TIMESTEPS": 4_800, "EVAL_EPISODES": 4, "EVAL_EVERY": 1_600, "SAVE_EVERY": 1_600}
 #: Command-line flags of tested shell blocks, and the values tests give them.
-TEST_FLAGS = {
-    "--n-timesteps": "300",
-    "--n-trials": "1",
-    "--max-total-trials": "3",
-    "--eval-episodes": "2",
-    "--n-evaluations": "2",
-    "--timesteps": "300",
-}
+TEST_FLAGS = {"--n-timesteps": "300", "--n-trials": "1", "--n-evaluations": "2", "--eval-episodes": "2"}
 SHELL_TIMEOUT_S = 120
 
 _DIRECTIVE = re.compile(r"^(?P<indent> *)\.\. code-block:: *(?P<language>\S+) *$")
