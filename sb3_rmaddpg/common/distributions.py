@@ -55,12 +55,9 @@ class CategoricalCodec(ActionCodec):
         return th.cat([F.gumbel_softmax(part, tau=self.temperature) for part in parts], dim=-1)
 
     def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
-        parts = logits.split(self.nvec, dim=-1)
-        if deterministic:
-            choices = [part.argmax(dim=-1) for part in parts]
-        else:  # Categorical(logits=part).sample()'s own ops, without its per-call validation overhead
-            probs = [F.softmax(part - part.logsumexp(-1, keepdim=True), dim=-1) for part in parts]
-            choices = [th.multinomial(p.flatten(0, -2), 1, True).view(p.shape[:-1]) for p in probs]
+        if not deterministic:  # Gumbel-max: the argmax of Gumbel-perturbed logits is a categorical sample
+            logits = logits - th.empty_like(logits).exponential_().log()
+        choices = [part.argmax(dim=-1) for part in logits.split(self.nvec, dim=-1)]
         encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
         return th.stack(choices, dim=-1), encoding
 

@@ -24,8 +24,8 @@ class GroupLinear(nn.Module):
         self.bias = nn.Parameter(th.empty(n_members, 1, out_features).uniform_(-bound, bound))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        """``x``: ``(members, batch, in)`` -> ``(members, batch, out)``."""
-        return th.matmul(x, self.weight) + self.bias
+        """``x``: ``(members, batch, in)`` -> ``(members, batch, out)``; a shared layer broadcasts."""
+        return th.baddbmm(self.bias, x, self.weight.expand(len(x), -1, -1))  # fused bias add
 
 
 class GroupLSTM(nn.Module):
@@ -45,10 +45,11 @@ class GroupLSTM(nn.Module):
         members, batch, steps, _ = x.shape
         gates_x = self.input_proj(x.reshape(members, batch * steps, -1)).reshape(members, batch, steps, -1)
         h, c = state
+        weight_hh = self.weight_hh.expand(members, -1, -1)
         outputs = []
         # unbind, not gates_x[:, :, t]: a slice's backward allocates the whole tensor at every step
         for gates_t in gates_x.unbind(dim=2):
-            i, f, g, o = (gates_t + th.matmul(h, self.weight_hh)).chunk(4, dim=-1)
+            i, f, g, o = th.baddbmm(gates_t, h, weight_hh).chunk(4, dim=-1)
             c = th.sigmoid(f) * c + th.sigmoid(i) * th.tanh(g)
             h = th.sigmoid(o) * th.tanh(c)
             outputs.append(h)
