@@ -119,6 +119,7 @@ def test_the_tutorials_code_is_found():
         "callbacks",
         "pettingzoo",
         "zoo",
+        "reproduce",
     } <= with_code
 
 
