@@ -18,11 +18,21 @@ extras = {
         "pandas>=1.5",
         "pyyaml>=6",
         "ruff>=0.6",
+        "tqdm",
+        "rich",
+        "tensorboard>=2.9",
     ],
     "docs": [
-        "sphinx>=7",
+        "sphinx>=7.4",
         "sphinx-rtd-theme>=2",
+        "myst-parser>=3",
         "matplotlib>=3.6",
+    ],
+    "benchmarks": [
+        "mpe2>=1.0",
+        "matplotlib>=3.6",
+        "pandas>=1.5",
+        "imageio>=2.20",
     ],
     "zoo": [
         "optuna>=3.5",

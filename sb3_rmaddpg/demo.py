@@ -88,6 +88,7 @@ def plot_results(out: Path, episode: dict[str, np.ndarray]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Parse the command line (see ``--help``), train, evaluate, print and plot."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=200_000)
     parser.add_argument("--policy", default="LstmPolicy", choices=["LstmPolicy", "MlpPolicy"])

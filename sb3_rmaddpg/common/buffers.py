@@ -14,6 +14,7 @@ import torch as th
 
 from sb3_rmaddpg.common.type_aliases import LSTMState, RecurrentSequenceSamples, RNNStates
 
+#: Recurrent state at a sequence's start: stored with the step, or zeros.
 HiddenStateMode = Literal["stored", "zero"]
 
 
@@ -183,4 +184,5 @@ class RecurrentSequenceBuffer:
         return state[0], state[1]
 
     def to_torch(self, array: np.ndarray) -> th.Tensor:
+        """A tensor on the buffer's device (no copy where possible)."""
         return th.as_tensor(array, device=self.device)

@@ -64,6 +64,7 @@ class JointSpaces:
 
     @property
     def n_agents(self) -> int:
+        """Number of agents."""
         return len(self.agents)
 
     def check_finite(self, flat_obs: np.ndarray) -> None:
@@ -204,6 +205,7 @@ class ParallelEnvToGym(gym.Env):
         return {agent: obs[agent] for agent in self.agents}, self._merge_infos(infos)
 
     def step(self, action: dict[str, Any]) -> tuple[dict, float, bool, bool, dict]:
+        """Step every agent with ``action`` keyed by agent; the episode ends for all at once."""
         obs, rewards, terminations, truncations, infos = self.env.step(action)
         self._check_agents(obs, "in step")
         done = {agent: terminations[agent] or truncations[agent] for agent in self.agents}

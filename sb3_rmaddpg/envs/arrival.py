@@ -20,11 +20,17 @@ from functools import cache
 
 import numpy as np
 
+#: Allowed values of ``observability``.
 OBSERVABILITIES = ("partial", "full")
+#: Allowed values of ``reward``.
 REWARDS = ("paper", "original")
+#: Distance one physical action moves an agent along its axis.
 STEP_SIZE = 0.04
+#: Physical actions: none, +x, -x, +y, -y.
 N_PHYSICAL = 5
+#: Verbal actions: silent, communicate.
 N_VERBAL = 2
+#: What a message slot holds when no message arrived.
 NO_MESSAGE = -1.0
 # Physical actions: 0 none, 1 +x, 2 -x, 3 +y, 4 -y; each moves exactly STEP_SIZE along one axis.
 _MOVE_X = STEP_SIZE * np.array([0.0, 1.0, -1.0, 0.0, 0.0])

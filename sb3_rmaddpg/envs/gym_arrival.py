@@ -14,6 +14,7 @@ from gymnasium import spaces
 from sb3_rmaddpg.envs.arrival import N_PHYSICAL, N_VERBAL, STEP_SIZE, ArrivalCore
 from sb3_rmaddpg.envs.rendering import RENDER_MODES, check_render_mode, render_frame
 
+#: The Gymnasium id that ``import sb3_rmaddpg`` registers.
 ENV_ID = "sb3_rmaddpg/SimultaneousArrival-v0"
 
 
@@ -89,6 +90,7 @@ class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.core.reset()[0], {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move every agent and send messages for ``action`` ``(n_agents, 2)``; never terminates."""
         obs, reward, truncated, metrics = self.core.step(np.expand_dims(action, 0))
         return obs[0], float(reward[0]), False, bool(truncated[0]), metric_infos(metrics)[0]
 

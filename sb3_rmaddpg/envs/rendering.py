@@ -7,6 +7,7 @@ whose message was delivered this step wears a ring in its colour.
 
 import numpy as np
 
+#: Render modes every view accepts.
 RENDER_MODES = ("rgb_array",)
 AGENT_COLOURS = np.array(
     [

@@ -156,10 +156,12 @@ class RMADDPGPolicy(BasePolicy):
 
     @property
     def actor_state_size(self) -> int:
+        """Width of each actor's LSTM state (0 without recurrence)."""
         return self.actors[0].state_size
 
     @property
     def critic_state_size(self) -> int:
+        """Width of each critic's LSTM state (0 without recurrence)."""
         return self.critic.state_size
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

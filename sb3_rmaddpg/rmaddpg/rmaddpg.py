@@ -113,6 +113,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             self._setup_model()
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        """Do ``gradient_steps`` updates on batches of ``batch_size`` sequences and log the losses."""
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])
         critic_losses, actor_losses = [], []
