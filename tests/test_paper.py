@@ -68,7 +68,7 @@ def test_batched_frame_stack_equals_supersuit(observability):
     """The frame-stacked MADDPG runs stack with SB3's VecFrameStack on the batched env; it must give
     SuperSuit's frame_stack_v1 observations of the PettingZoo view, also across an episode's end."""
     spec = RunSpec("maddpg-fs4", observability, 20, seed=3)
-    batched = make_env(spec, n_envs=1, seed=3)
+    batched = make_env(spec, QUICK_SETTINGS, n_envs=1, seed=3)
     stacked = ss.frame_stack_v1(arrival_v0.parallel_env(observability=observability, comm_budget=20), 4)
     obs = batched.reset()
     reference, _ = stacked.reset(seed=3)

@@ -39,6 +39,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"gradient steps per collected episode ({DEFAULT_SETTINGS.updates_per_episode:g})",
     )
     parser.add_argument(
+        "--reward",
+        choices=["paper", "original"],
+        help="the env's reward: the paper's equation (default) or the authors' code's; original-reward "
+        "runs and their report go to OUT/paper/original-reward",
+    )
+    parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results"), help="results go to OUT/paper"
     )
     parser.add_argument(
@@ -56,6 +62,7 @@ def settings_of(args: argparse.Namespace) -> Settings:
         "batch_size": args.batch_size,
         "n_envs": args.n_envs,
         "updates_per_episode": args.updates_per_episode,
+        "reward": args.reward,
     }
     return Settings(**{**base.__dict__, **{key: value for key, value in given.items() if value is not None}})
 
@@ -67,6 +74,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     settings = settings_of(args)
     root = args.out / ("paper-quick" if args.quick else "paper")
+    if settings.reward != "paper":
+        root = root / f"{settings.reward}-reward"
     root.mkdir(parents=True, exist_ok=True)
     experiments = {"all": PAPER_EXPERIMENTS, "examples": (), "report": ()}.get(
         args.experiment, (args.experiment,)

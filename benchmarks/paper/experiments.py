@@ -81,6 +81,8 @@ PAPER_SETTINGS = {
     "gamma": 0.95,
     "buffer_size": 1_000_000,
     "seeds": 4,
+    # The paper's equation; its figures were made with its code's reward ("original").
+    "reward": "paper",
 }
 
 
@@ -93,6 +95,9 @@ class Settings:
     :param n_envs: envs stepped together; ``n_envs`` episodes end between two trainings
     :param updates_per_episode: gradient steps per collected episode (the paper: 1)
     :param learning_starts_episodes: episodes collected before the first update
+    :param reward: the env's reward: ``"paper"`` (the paper's equation, whose sum for two agents is
+        ``2 max(d_0, d_1)``, so the nearer agent's moves cost nothing) or ``"original"`` (the authors' code:
+        squared distances plus twice the difference, which pays the nearer agent to wait)
     """
 
     episodes: int
@@ -100,6 +105,7 @@ class Settings:
     n_envs: int = 16
     updates_per_episode: float = 1.0
     learning_starts_episodes: int = 256
+    reward: str = "paper"
 
     @property
     def tag(self) -> str:
@@ -107,6 +113,7 @@ class Settings:
         return (
             f"ep{self.episodes}-bs{self.batch_size}-n{self.n_envs}-"
             f"upe{self.updates_per_episode:g}-ls{self.learning_starts_episodes}"
+            + ("" if self.reward == "paper" else f"-{self.reward}")
         )
 
     def algorithm_kwargs(self) -> dict[str, Any]:
@@ -195,7 +202,7 @@ EXPERIMENTS: dict[str, list[Config]] = {
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 
 
-def make_env(spec: RunSpec, n_envs: int, seed: int) -> VecEnv:
+def make_env(spec: RunSpec, settings: Settings, n_envs: int, seed: int) -> VecEnv:
     """The batched arrival env of a run, frame-stacked where its architecture says.
 
     Frames are stacked with SB3's ``VecFrameStack`` on the batched env: for these flat observations it
@@ -208,7 +215,7 @@ def make_env(spec: RunSpec, n_envs: int, seed: int) -> VecEnv:
         observability=spec.observability,
         comm_budget=spec.comm_budget,
         max_steps=MAX_STEPS,
-        reward="paper",
+        reward=settings.reward,
     )
     stack = ARCHITECTURES[spec.arch].frame_stack
     return VecFrameStack(env, stack) if stack > 1 else env
@@ -227,20 +234,22 @@ def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
     arch = ARCHITECTURES[spec.arch]
     return RecurrentMADDPG(
         arch.policy,
-        make_env(spec, settings.n_envs, seed=spec.seed),
+        make_env(spec, settings, settings.n_envs, seed=spec.seed),
         policy_kwargs=arch.policy_kwargs,
         seed=spec.seed,
         **algorithm_kwargs(spec, settings),
     )
 
 
-def evaluate(model: RecurrentMADDPG, spec: RunSpec, episodes: int = EVAL_EPISODES) -> dict[str, float]:
+def evaluate(
+    model: RecurrentMADDPG, spec: RunSpec, settings: Settings, episodes: int = EVAL_EPISODES
+) -> dict[str, float]:
     """Per-step team distance and difference of the greedy policy on fresh episodes, and messages sent.
 
     The training curves (the paper's measure) follow the exploring Gumbel-softmax policy; this shows what
     the argmax policy that would be deployed does. All episodes run side by side in one batched env.
     """
-    env = make_env(spec, episodes, seed=EVAL_SEED_OFFSET + spec.seed)
+    env = make_env(spec, settings, episodes, seed=EVAL_SEED_OFFSET + spec.seed)
     metrics = evaluate_metrics(model, env, n_eval_episodes=episodes, deterministic=True)
     return {f"eval_{key}": float(metrics[key].mean()) for key in MEASURES}
 
@@ -266,7 +275,7 @@ def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:
             "observability": spec.observability,
             "comm_budget": spec.comm_budget,
             "max_steps": MAX_STEPS,
-            "reward": "paper",
+            "reward": settings.reward,
             "n_agents": 2,
         },
         "settings": asdict(settings),
@@ -309,7 +318,7 @@ def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
         # The paper's measure: per-step means of each of the last 100 training episodes, averaged.
         **{key: float(np.mean(buffers[key])) for key in ("team_dist", "team_diff", "messages_sent_last")},
         "reward": float(np.mean([info["r"] for info in model.ep_info_buffer])),
-        **evaluate(model, spec),
+        **evaluate(model, spec, settings),
         "train_wall_clock_s": train_wall,
         "train_cpu_s": train_cpu,
         "wall_clock_s": time.perf_counter() - wall,

@@ -198,6 +198,7 @@ def settings_table(settings: Settings) -> str:
             if key in ("learning_rate", "tau", "gamma")
         },
         "buffer_size": settings.algorithm_kwargs()["buffer_size"],
+        "reward": settings.reward,
     }
     lines = ["| setting | paper | this reproduction |", "|---|---|---|"]
     lines += [f"| {key} | {PAPER_SETTINGS[key]} | {ours.get(key, '-')} |" for key in PAPER_SETTINGS]
