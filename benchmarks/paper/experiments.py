@@ -231,6 +231,7 @@ def algorithm_kwargs(spec: RunSpec, settings: Settings) -> dict[str, Any]:
 
 
 def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
+    """The run's learner on its training envs, seeded with the run's seed."""
     arch = ARCHITECTURES[spec.arch]
     return RecurrentMADDPG(
         arch.policy,
@@ -252,6 +253,25 @@ def evaluate(
     env = make_env(spec, settings, episodes, seed=EVAL_SEED_OFFSET + spec.seed)
     metrics = evaluate_metrics(model, env, n_eval_episodes=episodes, deterministic=True)
     return {f"eval_{key}": float(metrics[key].mean()) for key in MEASURES}
+
+
+class StraightToGoal:
+    """A scripted team: every agent steps along its larger gap to the goal and never communicates.
+
+    Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
+    ``2 max(d_0, d_1)``, which no waiting lowers) and needs neither memory nor messages: a learner that
+    matches it has learned all that reward asks for, whatever it observes. Under the original reward the
+    nearer agent should wait, which this team does not.
+    """
+
+    def predict(
+        self, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
+    ) -> tuple[np.ndarray, None]:
+        gap = observation[..., 2:4] - observation[..., 0:2]
+        axis = np.abs(gap).argmax(axis=-1)
+        forward = np.take_along_axis(gap, axis[..., None], axis=-1)[..., 0] > 0
+        physical = np.where(axis == 0, np.where(forward, 1, 2), np.where(forward, 3, 4))
+        return np.stack([physical, np.zeros_like(physical)], axis=-1), None
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
@@ -328,6 +348,7 @@ def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
 
 
 def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
+    """A run is finished once its ``result.json``, written last and atomically, exists."""
     return (spec.directory(root, settings) / "result.json").is_file()
 
 

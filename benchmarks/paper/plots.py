@@ -23,19 +23,21 @@ from benchmarks.paper.experiments import (
     EXPERIMENTS,
     PAPER_SETTINGS,
     Config,
+    RunSpec,
     Settings,
+    StraightToGoal,
+    evaluate,
+    make_env,
 )
 from sb3_rmaddpg import RecurrentMADDPG
-from sb3_rmaddpg.demo import record_episode
+from sb3_rmaddpg.demo import RandomTeam, record_episode
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
 
-#: progress.csv columns of the curves, and their names in the loaded frame.
+#: progress.csv columns that the figures plot, and their names in the loaded frame.
 CURVE_COLUMNS = {
     "time/episodes": "episodes",
     "rollout/team_dist": "team_dist",
     "rollout/team_diff": "team_diff",
-    "rollout/messages_sent_last": "messages",
-    "rollout/ep_rew_mean": "reward",
 }
 MEASURE_TITLES = {"team_dist": "team distance per step", "team_diff": "difference per step"}
 #: Seeds of the example episodes: three starts of the evaluation range, fixed so the figure is reproducible.
@@ -201,7 +203,30 @@ def settings_table(settings: Settings) -> str:
         "reward": settings.reward,
     }
     lines = ["| setting | paper | this reproduction |", "|---|---|---|"]
-    lines += [f"| {key} | {PAPER_SETTINGS[key]} | {ours.get(key, '-')} |" for key in PAPER_SETTINGS]
+    lines += [
+        f"| {key} | {PAPER_SETTINGS[key]} | {ours.get(key, 'per row below')} |" for key in PAPER_SETTINGS
+    ]
+    return "\n".join(lines)
+
+
+def reference_table(settings: Settings) -> str:
+    """The greedy measures of a random and a scripted team on the learners' evaluation episodes (seed 0,
+    partial observation, 20 messages), as the bounds that the learners' numbers sit between."""
+    spec = RunSpec("maddpg", "partial", 20, seed=0)
+    teams = {
+        "random team": RandomTeam(make_env(spec, settings, 1, 0).action_space, seed=0),
+        "scripted: straight to the goal, silent": StraightToGoal(),
+    }
+    lines = [
+        "| reference team | greedy: distance | greedy: difference | greedy: messages |",
+        "|---|---|---|---|",
+    ]
+    for label, team in teams.items():
+        metrics = evaluate(team, spec, settings)
+        lines.append(
+            f"| {label} | {metrics['eval_team_dist']:.3f} | {metrics['eval_team_diff']:.3f} "
+            f"| {metrics['eval_messages_sent_last']:.3f} |"
+        )
     return "\n".join(lines)
 
 
@@ -223,6 +248,8 @@ def write_report(root: Path, settings: Settings) -> Path:
         "## Settings",
         "",
         settings_table(settings),
+        "",
+        reference_table(settings),
         "",
     ]
     if len(results):
