@@ -108,10 +108,15 @@ def test_tiny_study_on_the_embedded_storage(tiny_study: tuple[optuna.Study, str,
         assert (study_dir / png).read_bytes().startswith(b"\x89PNG")
 
 
-def test_a_worker_with_other_settings_cannot_join(tiny_study: tuple[optuna.Study, str, Path]) -> None:
+def test_only_workers_with_the_same_settings_join(tiny_study: tuple[optuna.Study, str, Path]) -> None:
     _, _, logs = tiny_study
     with pytest.raises(SystemExit, match="n_timesteps"):
         run_tune("--metric", "team_dist", "--log-folder", str(logs), "--n-timesteps", "900")
+    with pytest.raises(SystemExit, match="learning_starts"):
+        run_tune("--metric", "team_dist", "--log-folder", str(logs), "--hyperparams", "n_envs:2")
+    # A sampled value in the file (as after committing tuned values) changes no trial: it may join.
+    hyperparams = ["--hyperparams", "n_envs:2", "learning_starts:100", "train_freq:20", "learning_rate:0.5"]
+    run_tune("--metric", "team_dist", "--log-folder", str(logs), "--n-trials", "0", *hyperparams)
 
 
 def test_diverging_and_crashing_trials_do_not_stop_the_study(

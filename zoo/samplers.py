@@ -42,6 +42,16 @@ class SearchSpace:
     sequence_length: bool = False
     burn_in: bool = False
 
+    def sampled_keys(self) -> set[str]:
+        """Constructor arguments the space sets, so whatever the file holds for them does not matter."""
+        optional = {
+            "gamma": self.gamma,
+            "train_freq": self.train_freq,
+            "sequence_length": self.sequence_length,
+            "burn_in": self.burn_in,
+        }
+        return {"learning_rate", "tau", "batch_size"} | {key for key, on in optional.items() if on}
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, for the study's record of how it was run."""
         return {**asdict(self), "batch_sizes": list(self.batch_sizes)}

@@ -324,7 +324,8 @@ def main(argv: list[str] | None = None) -> optuna.Study:
             "algo": args.algo,
             "env": args.env,
             "env_kwargs": args.env_kwargs,
-            "hyperparams": base,
+            # what trials take from the file: sampled keys and the budget (--n-timesteps) are overridden
+            "hyperparams": {k: v for k, v in base.items() if k not in space.sampled_keys() | {"n_timesteps"}},
             "search_space": space.to_dict(),
             "metric": args.metric,
             "n_timesteps": args.n_timesteps,
