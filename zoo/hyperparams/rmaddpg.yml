@@ -5,7 +5,7 @@
 # zoo/reports/arrival-po20 (observability:partial comm_budget:20, the env's defaults; 16 trials of
 # 64000 steps on 2 shared CPU cores, one seed per trial: a small, noisy search). The other values were
 # fixed by hand for that budget, not tuned: 25-step sequences and an update every 25 steps of each env,
-# since whole 100-step episodes cost ~8x more per update on a CPU and too few updates fit in the budget.
+# since an update on whole 100-step episodes costs ~4x the CPU and 4x fewer updates fit in the budget.
 # Measured over 5 seeds at 64000 steps (zoo/reports/arrival-po20/README.md): far better than the
 # paper's defaults (team_dist 1.09 vs 3.82), but the paper's lr/tau/batch 256 on this same entry end
 # lower (0.83) at 2.2x the CPU time: these tuned values are the cheap choice, found in a space that
