@@ -318,6 +318,16 @@ def test_train_reads_the_hyperparameter_file(tmp_path: Path) -> None:
     assert _train(tmp_path).name.endswith("_2")  # the next run gets the next folder
 
 
+def test_train_maddpg_from_its_file(tmp_path: Path) -> None:
+    run = _train(tmp_path, "--algo", "maddpg")
+    assert yaml.safe_load((run / "config.yml").read_text()) == {
+        **read_hyperparams("maddpg", ENV_ID),
+        "n_timesteps": 160,
+    }
+    model = ALGOS["maddpg"].load(run / f"{ENV_ID.replace('/', '-')}.zip")
+    assert type(model).__name__ == "MADDPG" and not model.policy.recurrent_actor
+
+
 def test_train_retrains_a_trial(tiny_study: tuple[optuna.Study, str, Path], tmp_path: Path) -> None:
     study, _, logs = tiny_study
     journal = next(logs.glob("rmaddpg/studies/*/journal.log"))

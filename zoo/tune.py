@@ -117,8 +117,7 @@ def check_room(trial: optuna.Trial, max_total_trials: int | None) -> None:
 
 
 class Objective:
-    """What one trial does (a class, as rl-zoo's ``ExperimentManager.objective``, so that the ``n_jobs``
-    threads share one configuration)."""
+    """What one trial does, with the run's settings (rl-zoo's ``ExperimentManager.objective``)."""
 
     def __init__(self, args: argparse.Namespace, base: dict[str, Any], space: SearchSpace) -> None:
         self.args, self.base, self.space = args, base, space
