@@ -37,6 +37,9 @@ extras = {
     "zoo": [
         "optuna>=3.5",
         "pyyaml>=6",
+        "sqlalchemy>=2",
+        "psycopg[binary]>=3.1",
+        "tensorboard>=2.9",
         "matplotlib>=3.6",
         "pandas>=1.5",
     ],
