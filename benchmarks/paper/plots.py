@@ -267,6 +267,8 @@ def write_report(root: Path, settings: Settings) -> Path:
         sections += [results_table(experiment, results), ""]
     if (root / "examples.png").is_file():
         sections += ["## examples", "", "![examples](examples.png)", ""]
+        if (root / "examples.gif").is_file():
+            sections += ["The same episodes as an animation: [examples.gif](examples.gif).", ""]
     path = root / "results.md"
     path.write_text("\n".join(sections))
     return path
