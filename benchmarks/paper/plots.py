@@ -245,6 +245,11 @@ def write_report(root: Path, settings: Settings) -> Path:
         "policy. "
         "Mean ± std over seeds.",
         "",
+        *(
+            ["What these numbers do and do not show: [FINDINGS.md](FINDINGS.md).", ""]
+            if (root / "FINDINGS.md").is_file()
+            else []
+        ),
         "## Settings",
         "",
         settings_table(settings),
