@@ -7,7 +7,7 @@ import optuna
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from zoo.utils import is_metric
+from sb3_rmaddpg.common.vec_env import metric_keys
 
 #: ``--metric`` value that means the evaluation mean episode reward.
 REWARD = "reward"
@@ -35,9 +35,8 @@ class MetricEvalCallback(EvalCallback):
         super()._log_success_callback(locals_, globals_)
         env_index, info = locals_["i"], locals_["info"]
         sums = self._running.setdefault(env_index, {})
-        for key, value in info.items():
-            if is_metric(key, value):
-                sums[key] = sums.get(key, 0.0) + float(value)
+        for key in metric_keys(info):
+            sums[key] = sums.get(key, 0.0) + float(info[key])
         self._steps[env_index] = self._steps.get(env_index, 0) + 1
         if locals_["done"]:
             for key, total in sums.items():

@@ -21,7 +21,7 @@ from optuna.trial import TrialState
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg import MADDPG, RecurrentMADDPG, make_arrival_vec_env, make_multiagent_vec_env
-from sb3_rmaddpg.common.vec_env import RESERVED_INFO_KEYS
+from sb3_rmaddpg.common.vec_env import metric_keys
 from sb3_rmaddpg.envs import ENV_ID
 
 ALGOS: dict[str, type[RecurrentMADDPG]] = {"rmaddpg": RecurrentMADDPG, "maddpg": MADDPG}
@@ -100,16 +100,7 @@ def info_metric_keys(env: VecEnv) -> list[str]:
     env.reset()
     actions = np.stack([env.action_space.sample() for _ in range(env.num_envs)])
     info = env.step(actions)[3][0]
-    return sorted(key for key, value in info.items() if is_metric(key, value))
-
-
-def is_metric(key: str, value: Any) -> bool:
-    """Whether an ``info`` entry is a per-step measure, by the algorithm's own rule (numbers, not flags)."""
-    return (
-        key not in RESERVED_INFO_KEYS
-        and isinstance(value, (int, float, np.number))
-        and not isinstance(value, (bool, np.bool_))
-    )
+    return sorted(metric_keys(info))
 
 
 def make_model(

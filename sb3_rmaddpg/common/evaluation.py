@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_rmaddpg.common.vec_env import RESERVED_INFO_KEYS
+from sb3_rmaddpg.common.vec_env import metric_keys
 
 
 def evaluate_metrics(
@@ -35,17 +35,16 @@ def evaluate_metrics(
         obs, rewards, dones, infos = env.step(actions)
         returns += rewards
         lengths += 1
-        for key, value in infos[0].items():
-            if key not in RESERVED_INFO_KEYS and isinstance(value, (int, float, np.number)):
-                sums.setdefault(key, np.zeros(n_envs))
-                sums[key] += [info[key] for info in infos]
+        for key in metric_keys(infos[0]):
+            sums.setdefault(key, np.zeros(n_envs))
+            sums[key] += [info.get(key, np.nan) for info in infos]
         for idx in np.flatnonzero(dones):
             if counts[idx] < targets[idx]:
                 results["reward"].append(returns[idx])
                 results["length"].append(lengths[idx])
                 for key, total in sums.items():
                     results.setdefault(key, []).append(total[idx] / lengths[idx])
-                    results.setdefault(f"{key}_last", []).append(infos[idx][key])
+                    results.setdefault(f"{key}_last", []).append(infos[idx].get(key, np.nan))
                 counts[idx] += 1
             returns[idx] = lengths[idx] = 0
             for total in sums.values():

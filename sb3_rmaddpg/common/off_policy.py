@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
-from sb3_rmaddpg.common.vec_env import RESERVED_INFO_KEYS, make_multiagent_vec_env
+from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
@@ -261,13 +261,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     def _update_info_metrics(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
         """Average each numeric ``info`` value over its episode (the paper's per-step measures), and keep
         its value at the episode's end as ``<key>_last`` (what a counter such as messages_sent means)."""
-        keys = [
-            key
-            for key, value in infos[0].items()
-            if key not in RESERVED_INFO_KEYS
-            and isinstance(value, (int, float, np.number))
-            and not isinstance(value, bool)
-        ]
+        keys = metric_keys(infos[0])
         if set(keys) != set(self._metric_sums) or len(self._metric_steps) != len(infos):
             self._metric_sums = {key: np.zeros(len(infos)) for key in keys}
             self._metric_steps = np.zeros(len(infos))

@@ -31,6 +31,17 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, is
 RESERVED_INFO_KEYS = frozenset({"terminal_observation", "episode", "TimeLimit.truncated", "agent_rewards"})
 
 
+def metric_keys(info: dict[str, Any]) -> list[str]:
+    """The keys of ``info`` whose values are metrics to average: numbers, not flags or bookkeeping."""
+    return [
+        key
+        for key, value in info.items()
+        if key not in RESERVED_INFO_KEYS
+        and isinstance(value, (int, float, np.number))
+        and not isinstance(value, (bool, np.bool_))
+    ]
+
+
 class JointSpaces:
     """Per-agent view of a joint (observation, action) space pair, and the conversions at the boundary.
 
