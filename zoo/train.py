@@ -22,15 +22,15 @@ from stable_baselines3.common.utils import get_latest_run_id
 
 from zoo.callbacks import MetricEvalCallback
 from zoo.utils import (
-    ALGOS,
     EVAL_SEED_OFFSET,
-    StoreDict,
+    add_run_args,
     env_name,
     make_env,
     make_model,
     make_storage,
     read_hyperparams,
     set_num_threads,
+    trial_entry,
 )
 
 
@@ -46,19 +46,14 @@ def trial_hyperparams(storage: str, study_name: str, number: int) -> dict[str, A
     trial = trials[number]
     if "hyperparams" not in trial.user_attrs:
         raise SystemExit(f"Trial {number} ({trial.state.name}) recorded no hyperparameters")
-    return {key: value for key, value in trial.user_attrs["hyperparams"].items() if key != "n_timesteps"}
+    return trial_entry(trial)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--algo", choices=sorted(ALGOS), default="rmaddpg")
-    parser.add_argument("--env", default="sb3_rmaddpg/SimultaneousArrival-v0", help="Gymnasium env id")
-    parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
-    parser.add_argument(
-        "--hyperparams", nargs="*", action=StoreDict, default={}, help="key:value over the file's entry"
-    )
+    add_run_args(parser)
     parser.add_argument("--n-timesteps", type=int, default=None, help="default: the file's n_timesteps")
     parser.add_argument("--trial-id", type=int, default=None, help="number of the trial to retrain")
     parser.add_argument("--storage", default=None, help="the study's storage (for --trial-id)")

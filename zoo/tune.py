@@ -56,9 +56,8 @@ from optuna.trial import FrozenTrial, TrialState
 from zoo.callbacks import REWARD, TrialEvalCallback
 from zoo.samplers import SearchSpace, sample_hyperparams
 from zoo.utils import (
-    ALGOS,
     EVAL_SEED_OFFSET,
-    StoreDict,
+    add_run_args,
     env_name,
     fail_orphaned_trials,
     info_metric_keys,
@@ -68,6 +67,7 @@ from zoo.utils import (
     read_hyperparams,
     record_worker,
     set_num_threads,
+    trial_entry,
 )
 
 #: Trials that hold a place under ``--max-total-trials``.
@@ -237,7 +237,7 @@ def print_best(study: optuna.Study, env_id: str) -> None:
         print(f"    {key}: {value}")
     metrics = {key: value for key, value in best.user_attrs.items() if key.startswith("eval_")}
     print(f"Last evaluation: {metrics}")
-    entry = {key: value for key, value in best.user_attrs["hyperparams"].items() if key != "n_timesteps"}
+    entry = trial_entry(best)
     print("Entry for the hyperparameter file (add n_timesteps):")
     print(yaml.safe_dump({env_id: entry}, sort_keys=False))
 
@@ -246,12 +246,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--algo", choices=sorted(ALGOS), default="rmaddpg")
-    parser.add_argument("--env", default="sb3_rmaddpg/SimultaneousArrival-v0", help="Gymnasium env id")
-    parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
-    parser.add_argument(
-        "--hyperparams", nargs="*", action=StoreDict, default={}, help="key:value over the file's entry"
-    )
+    add_run_args(parser)
     parser.add_argument("--n-trials", type=int, default=50, help="trials of this process at most")
     parser.add_argument("--max-total-trials", type=int, default=None, help="trials of the whole study")
     parser.add_argument("--n-jobs", type=int, default=1, help="trials run in parallel threads")

@@ -103,6 +103,21 @@ def info_metric_keys(env: VecEnv) -> list[str]:
     return sorted(metric_keys(info))
 
 
+def add_run_args(parser: argparse.ArgumentParser) -> None:
+    """The options ``zoo.tune`` and ``zoo.train`` share: which algorithm, env and file values."""
+    parser.add_argument("--algo", choices=sorted(ALGOS), default="rmaddpg")
+    parser.add_argument("--env", default="sb3_rmaddpg/SimultaneousArrival-v0", help="Gymnasium env id")
+    parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
+    parser.add_argument(
+        "--hyperparams", nargs="*", action=StoreDict, default={}, help="key:value over the file's entry"
+    )
+
+
+def trial_entry(trial: optuna.trial.FrozenTrial) -> dict[str, Any]:
+    """A trial's hyperparameters as a file entry (the run's budget left out)."""
+    return {key: value for key, value in trial.user_attrs["hyperparams"].items() if key != "n_timesteps"}
+
+
 def make_model(
     algo: str, hyperparams: dict[str, Any], env: VecEnv, seed: int | None, **kwargs: Any
 ) -> RecurrentMADDPG:
