@@ -246,7 +246,7 @@ def write_report(root: Path, settings: Settings) -> Path:
         "Mean ± std over seeds.",
         "",
         *(
-            ["What these numbers do and do not show: [FINDINGS.md](FINDINGS.md).", ""]
+            ["What these numbers do and do not show: FINDINGS.md, beside this file.", ""]
             if (root / "FINDINGS.md").is_file()
             else []
         ),
@@ -273,7 +273,7 @@ def write_report(root: Path, settings: Settings) -> Path:
     if (root / "examples.png").is_file():
         sections += ["## examples", "", "![examples](examples.png)", ""]
         if (root / "examples.gif").is_file():
-            sections += ["The same episodes as an animation: [examples.gif](examples.gif).", ""]
+            sections += ["The same episodes as an animation:", "", "![examples animation](examples.gif)", ""]
     path = root / "results.md"
     path.write_text("\n".join(sections))
     return path
