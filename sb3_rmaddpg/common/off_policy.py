@@ -300,13 +300,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         """
         joint = self.policy.joint
         batched = joint.is_batched(observation)
-        if not batched:
-            observation = (
-                {k: np.asarray(v)[None] for k, v in observation.items()}
-                if joint.layout == "dict"
-                else np.asarray(observation)[None]
-            )
-        obs = joint.flatten_obs(observation)
+        obs = joint.flatten_obs(observation if batched else joint.batch(observation))
         if obs.shape[1] != self.policy.obs_dim:
             raise ValueError(
                 f"Observation has {obs.shape[1]} values per env, expected {self.policy.obs_dim} "

@@ -96,6 +96,12 @@ class JointSpaces:
             return np.ndim(obs[self.agents[0]]) > len(self.observation_spaces[0].shape)
         return np.ndim(obs) > len(self.observation_space.shape)
 
+    def batch(self, obs: np.ndarray | dict[str, np.ndarray]) -> np.ndarray | dict[str, np.ndarray]:
+        """One env's observation with a leading env axis of 1, as a VecEnv would give it."""
+        if self.layout == "dict":
+            return {agent: np.asarray(value)[None] for agent, value in obs.items()}
+        return np.asarray(obs)[None]
+
     def flatten_obs(self, obs: np.ndarray | dict[str, np.ndarray]) -> np.ndarray:
         """Batched env observations -> ``(n_envs, sum(obs_dims))`` float32, agents side by side."""
         if self.layout == "dict":
@@ -130,12 +136,7 @@ class JointSpaces:
             if terminal is not None:
                 if next_obs is new_obs:
                     next_obs = new_obs.copy()
-                batched = (
-                    {k: np.asarray(v)[None] for k, v in terminal.items()}
-                    if self.layout == "dict"
-                    else terminal[None]
-                )
-                next_obs[idx] = self.flatten_obs(batched)[0]
+                next_obs[idx] = self.flatten_obs(self.batch(terminal))[0]
         return next_obs
 
 
