@@ -12,7 +12,6 @@ settings, so runs made with other settings never count as finished ones.
 """
 
 import json
-import os
 import platform
 import time
 from collections.abc import Iterable
@@ -31,6 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 import sb3_rmaddpg
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
+from sb3_rmaddpg.common.utils import write_atomically
 
 MAX_STEPS = 100
 #: Seed offset of the evaluation episodes, so that no run is evaluated on its training episodes.
@@ -276,9 +276,7 @@ class StraightToGoal:
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write to a temporary file and rename it, so that a reader never sees half a file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    write_atomically(path, (json.dumps(data, indent=2) + "\n").encode())
 
 
 def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:

@@ -11,7 +11,6 @@ sb3-contrib's RecurrentPPO, and saves that never leave a half-written file. Subc
 """
 
 import io
-import os
 import pathlib
 from collections import deque
 from typing import Any, TypeVar
@@ -37,6 +36,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
+from sb3_rmaddpg.common.utils import write_atomically
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
@@ -338,12 +338,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         path.parent.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
         super().save(buffer, exclude, include)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            tmp.write_bytes(buffer.getvalue())
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        write_atomically(path, buffer.getvalue())
 
     @classmethod
     def load(  # type: ignore[override]
