@@ -17,6 +17,7 @@ from stable_baselines3.common.logger import configure
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.envs import SimultaneousArrivalEnv
+from sb3_rmaddpg.envs.rendering import AGENT_COLOURS
 
 MEASURES = ("team_dist", "team_diff", "messages_sent_last", "reward")
 
@@ -48,6 +49,19 @@ def record_episode(model: RecurrentMADDPG, env_kwargs: dict[str, Any], seed: int
     return {"positions": np.array(positions), "goal": env.core.goal[0].copy(), "sent": np.array(sent)}
 
 
+def draw_episode(ax: Any, episode: dict[str, np.ndarray]) -> None:
+    """Trajectories from :func:`record_episode` on a matplotlib axis, in the renderer's colours:
+    o marks each start, * each step where the agent's message went out, X the goal."""
+    positions, sent = episode["positions"], episode["sent"]
+    for agent in range(positions.shape[1]):
+        colour = AGENT_COLOURS[agent % len(AGENT_COLOURS)] / 255
+        steps = np.flatnonzero(sent[:, agent]) + 1  # positions[0] is the start, before any step
+        ax.plot(positions[:, agent, 0], positions[:, agent, 1], color=colour, label=f"agent {agent}")
+        ax.scatter(*positions[0, agent], color=colour, marker="o", s=50)
+        ax.scatter(positions[steps, agent, 0], positions[steps, agent, 1], color=colour, marker="*", s=90)
+    ax.scatter(*episode["goal"], color="black", marker="X", s=120, label="goal")
+
+
 def plot_results(out: Path, episode: dict[str, np.ndarray]) -> None:
     """Learning curves from SB3's progress.csv and the example episode's trajectories."""
     import matplotlib
@@ -71,15 +85,7 @@ def plot_results(out: Path, episode: dict[str, np.ndarray]) -> None:
     fig.savefig(out / "learning_curve.png", dpi=120)
 
     fig, ax = plt.subplots(figsize=(5, 5))
-    positions, sent = episode["positions"], episode["sent"]
-    for agent in range(positions.shape[1]):
-        (line,) = ax.plot(positions[:, agent, 0], positions[:, agent, 1], label=f"agent {agent}")
-        ax.scatter(*positions[0, agent], color=line.get_color(), marker="o")
-        steps = np.flatnonzero(sent[:, agent]) + 1
-        ax.scatter(
-            positions[steps, agent, 0], positions[steps, agent, 1], color=line.get_color(), marker="*", s=80
-        )
-    ax.scatter(*episode["goal"], color="black", marker="X", s=120, label="goal")
+    draw_episode(ax, episode)
     ax.set(title="example episode (stars: messages sent)", aspect="equal")
     ax.legend(loc="best")
     fig.tight_layout()
@@ -115,6 +121,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     model.set_logger(configure(str(args.out), ["stdout", "csv"]))
     model.learn(args.timesteps, log_interval=args.n_envs * 10, progress_bar=True)
+    model.dump_logs()  # the final point of the curves, also for runs shorter than one log interval
     model.save(args.out / "model")
 
     eval_env = make_arrival_vec_env(20, seed=10_000 + args.seed, **env_kwargs)

@@ -30,7 +30,7 @@ from benchmarks.paper.experiments import (
     make_env,
 )
 from sb3_rmaddpg import RecurrentMADDPG
-from sb3_rmaddpg.demo import RandomTeam, record_episode
+from sb3_rmaddpg.demo import RandomTeam, draw_episode, record_episode
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
 
 #: progress.csv columns that the figures plot, and their names in the loaded frame.
@@ -295,17 +295,12 @@ def plot_examples(model: RecurrentMADDPG, path: Path) -> None:
         top, bottom = axes[:, column]
         positions, sent, goal = episode["positions"], episode["sent"], episode["goal"]
         distances = np.linalg.norm(positions - goal, axis=-1)
+        draw_episode(top, episode)
         for agent in range(positions.shape[1]):
             colour = AGENT_COLOURS[agent] / 255
-            steps = np.flatnonzero(sent[:, agent]) + 1  # positions[0] is the start, before any step
-            top.plot(positions[:, agent, 0], positions[:, agent, 1], color=colour, label=f"agent {agent}")
-            top.scatter(*positions[0, agent], color=colour, marker="o", s=50)
-            top.scatter(
-                positions[steps, agent, 0], positions[steps, agent, 1], color=colour, marker="*", s=90
-            )
+            steps = np.flatnonzero(sent[:, agent]) + 1
             bottom.plot(distances[:, agent], color=colour, label=f"agent {agent} ({len(steps)} messages)")
             bottom.plot(steps, distances[steps, agent], "|", color=colour, markersize=12)
-        top.scatter(*goal, color="black", marker="X", s=120, label="goal")
         top.set(title=f"scenario {column + 1} (seed {seed}); o start, * message")
         top.set_aspect("equal", adjustable="datalim")
         bottom.set(title="distance to goal; | message sent", xlabel="step", ylabel="distance")
