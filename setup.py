@@ -11,7 +11,7 @@ extras = {
     "tests": [
         "pytest>=7",
         "pytest-xdist>=3",
-        "mpe2>=1.0",
+        "mpe2>=1.2",
         "psycopg[binary]>=3.1",
         "sqlalchemy>=2",
         "matplotlib>=3.6",
@@ -29,7 +29,7 @@ extras = {
         "matplotlib>=3.6",
     ],
     "benchmarks": [
-        "mpe2>=1.0",
+        "mpe2>=1.2",
         "matplotlib>=3.6",
         "pandas>=1.5",
         "imageio>=2.20",
@@ -44,7 +44,7 @@ extras = {
         "pandas>=1.5",
     ],
     "extra": [
-        "mpe2>=1.0",
+        "mpe2>=1.2",
         "matplotlib>=3.6",
         "pandas>=1.5",
         "tqdm",

@@ -6,9 +6,10 @@ Training speed of RecurrentMADDPG in env steps per second, and a side-by-side ru
    ``gradient_steps=16`` keeps one update per 100 env steps. Each model first fills its buffer with one
    rollout (no update), then windows of ``learn()`` that include updates are timed, round-robin over the
    configurations so that load drifts hit them all alike.
-2. **mpe2 simple_spread_v3** (3 agents, 25 steps, discrete actions, 64-64 nets, batch 1024 transitions, one
-   update per 100 env steps, lr 0.01 for actors and critics, buffer 1e6, updates from 1024 stored steps): ours
-   against AgileRL's MADDPG, stepped as the inner loop of ``agilerl.training.train_multi_agent_off_policy``
+2. **mpe2 simple_spread_v4** (``SPREAD_ENV``: 3 agents, 25 steps, v4's defaults, discrete actions, 64-64
+   nets, batch 1024 transitions, one update per 100 env steps, lr 0.01 for actors and critics, buffer 1e6,
+   updates from 1024 stored steps): ours against AgileRL's MADDPG, stepped as the inner loop of
+   ``agilerl.training.train_multi_agent_off_policy``
    (their own trainer), one env each, in this process. AgileRL shares one actor and one critic among agents
    named ``<group>_<i>``, so ours runs both with independent agents and with ``share_parameters=True``.
    Reported: env steps per second over the whole run, the mean per-agent return of the last 100 training
@@ -37,7 +38,7 @@ from typing import Any
 import matplotlib
 import numpy as np
 import torch as th
-from mpe2 import simple_spread_v3
+from mpe2 import simple_spread_v4
 
 from benchmarks.env_speed import machine_info
 from sb3_rmaddpg.envs import make_arrival_vec_env
@@ -51,7 +52,16 @@ TRAIN_FREQ = 100
 PAPER = {"learning_rate": 0.01, "gamma": 0.95, "tau": 0.01, "train_freq": TRAIN_FREQ}
 ARRIVAL_ENV = {"observability": "partial", "comm_budget": 20, "max_steps": 100}
 ARRIVAL_CONFIGS = [(policy, n_envs) for policy in ("MlpPolicy", "LstmPolicy") for n_envs in (1, 16)]
-SPREAD_ENV = {"N": 3, "max_cycles": 25, "continuous_actions": False}
+# mpe2 1.2's v4 defaults named explicitly: ``dynamic_rescaling`` only changes rendering, and with
+# ``terminate_on_success=False`` episodes end by the time limit as v3's did, so speeds compare across both.
+SPREAD_ENV = {
+    "N": 3,
+    "max_cycles": 25,
+    "continuous_actions": False,
+    "local_ratio": 0.5,
+    "dynamic_rescaling": True,
+    "terminate_on_success": False,
+}
 SPREAD_BATCH, SPREAD_BUFFER, SPREAD_STARTS, RETURN_WINDOW = 1024, 1_000_000, 1024, 100
 SPREAD_RUNNERS = ("ours", "ours_shared", "agilerl")
 
@@ -161,7 +171,7 @@ def bench_arrival(batch_size: int, updates: int, repeats: int, seed: int) -> lis
 
 def evaluate(act: Actor, episodes: int, seed: int) -> float:
     """Mean over episodes of the agents' mean return, on envs seeded ``seed, seed + 1, ...``."""
-    env = simple_spread_v3.parallel_env(**SPREAD_ENV)
+    env = simple_spread_v4.parallel_env(**SPREAD_ENV)
     returns = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
@@ -175,7 +185,7 @@ def evaluate(act: Actor, episodes: int, seed: int) -> float:
 
 
 def random_actor(seed: int) -> Actor:
-    space = simple_spread_v3.parallel_env(**SPREAD_ENV).action_space("agent_0")
+    space = simple_spread_v4.parallel_env(**SPREAD_ENV).action_space("agent_0")
     space.seed(seed)
     return lambda obs: {agent: space.sample() for agent in obs}
 
@@ -185,7 +195,7 @@ def train_ours(steps: int, seed: int, share_parameters: bool) -> tuple[dict[str,
     watch = Stopwatch()
     model = RecurrentMADDPG(
         "MlpPolicy",
-        simple_spread_v3.parallel_env,
+        simple_spread_v4.parallel_env,
         env_kwargs=SPREAD_ENV,
         batch_size=SPREAD_BATCH,
         sequence_length=1,
@@ -215,7 +225,7 @@ def train_agilerl(steps: int, seed: int) -> tuple[dict[str, float], Actor]:
     from agilerl.vector import PzDummyVecEnv
 
     seed_everything(seed)
-    env = PzDummyVecEnv(simple_spread_v3.parallel_env(**SPREAD_ENV))
+    env = PzDummyVecEnv(simple_spread_v4.parallel_env(**SPREAD_ENV))
     agent_ids = list(env.possible_agents)
     # Their smallest actor is an encoder (one hidden layer and a latent layer) then a head (one hidden layer):
     # 64-64-64, one layer more than ours. Layer norm (their default) is off, as in ours and the MADDPG paper.
@@ -337,7 +347,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
             [(f"{r['policy'][:-6]}\nn_envs={r['n_envs']}", r) for r in results["arrival"]],
             "Arrival task",
         ),
-        (axes[1], list(results["simple_spread"]["summary"].items()), "simple_spread_v3, 1 env"),
+        (axes[1], list(results["simple_spread"]["summary"].items()), "simple_spread_v4, 1 env"),
     ]
     for ax, bars, title in panels:
         for x, (_, summary) in enumerate(bars):
@@ -403,6 +413,7 @@ def main() -> None:
         "spread_steps": args.spread_steps or (1500 if quick else 20_000),
         "spread_seeds": list(range(args.seeds or (1 if quick else 3))),
         "spread_eval_episodes": 3 if quick else 20,
+        "spread_env": {"id": "simple_spread_v4", **SPREAD_ENV},
     }
     output = args.output or RESULTS / ("train_speed_quick.json" if quick else "train_speed.json")
     th.set_num_threads(args.threads)

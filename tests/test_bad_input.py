@@ -6,7 +6,7 @@ import pytest
 import torch as th
 from conftest import TINY, TINY_NET, BoxTeamEnv, NaNRewardWrapper, TinyParallelEnv, arrival, params_of
 from gymnasium import spaces
-from mpe2 import simple_spread_v3
+from mpe2 import simple_spread_v4
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from sb3_rmaddpg import RecurrentMADDPG
@@ -69,7 +69,7 @@ BOX2 = spaces.Box(-1.0, 1.0, shape=(2, 3), dtype=np.float32)
             ValueError,
             "Box action spaces need finite bounds",
         ),
-        (simple_spread_v3.env(), TypeError, "AEC envs are not supported; pass the parallel version"),
+        (simple_spread_v4.env(), TypeError, "AEC envs are not supported; pass the parallel version"),
         (42, TypeError, "Unsupported env int"),
     ],
     ids=[

@@ -8,7 +8,7 @@ import pytest
 import supersuit as ss
 import torch as th
 from conftest import TINY, TINY_NET, VARIANTS, BoxTeamEnv, arrival, params_of
-from mpe2 import simple_reference_v3, simple_speaker_listener_v4, simple_spread_v3
+from mpe2 import simple_reference_v3, simple_speaker_listener_v4, simple_spread_v4
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -93,7 +93,7 @@ def test_n_envs_with_dummy_and_subproc_vec_envs():
 
     model = RecurrentMADDPG(
         "LstmPolicy",
-        simple_spread_v3.parallel_env,
+        simple_spread_v4.parallel_env,
         n_envs=2,
         vec_env_cls=SubprocVecEnv,
         env_kwargs={"N": 2, "max_cycles": 10, "continuous_actions": True},

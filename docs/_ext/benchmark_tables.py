@@ -88,7 +88,8 @@ def train_speed_text(data: dict[str, Any]) -> str:
             f"The arrival task, batches of {data['settings']['arrival_batch_episodes']} episodes, one update "
             "per 100 env steps (time shares of the whole run):",
             list_table(["policy", "envs", "env steps/s", "env", "update", "other"], arrival),
-            f"mpe2 ``simple_spread_v3``, {spread['steps']:,} steps, seeds {spread['seeds']}; a random "
+            f"mpe2 ``{data['settings']['spread_env']['id']}``, {spread['steps']:,} steps, "
+            f"seeds {spread['seeds']}; a random "
             f"policy's evaluation return is {spread['random_eval_return']:.1f}:",
             list_table(
                 ["learner", "env steps/s", "training return (last episodes)", "evaluation return"], learners

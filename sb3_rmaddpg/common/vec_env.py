@@ -280,7 +280,7 @@ def make_multiagent_vec_env(
     """Any supported multi-agent env (id, instance, callable or VecEnv) -> a monitored SB3 VecEnv.
 
     Several copies (``n_envs > 1``) need something that can make them: an env id or a callable
-    (for SubprocVecEnv the callable must be picklable, e.g. ``mpe2.simple_spread_v3.parallel_env``).
+    (for SubprocVecEnv the callable must be picklable, e.g. ``mpe2.simple_spread_v4.parallel_env``).
 
     :raises ValueError: if the env is not multi-agent (see :class:`JointSpaces`).
     """
