@@ -37,7 +37,8 @@ TUTORIALS = sorted((DOCS / "guide").glob("*.rst"))
 TEST_SETTINGS = {"TIMESTEPS": 4_800, "EVAL_EPISODES": 4, "EVAL_EVERY": 1_600, "SAVE_EVERY": 1_600}
 #: Command-line flags of tested shell blocks, and the values tests give them.
 TEST_FLAGS = {"--n-timesteps": "300", "--n-trials": "1", "--n-evaluations": "2", "--eval-episodes": "2"}
-SHELL_TIMEOUT_S = 120
+#: Guards against a hang, not a speed check: a --quick run took over 120 s on a loaded 2-core machine.
+SHELL_TIMEOUT_S = 600
 
 _DIRECTIVE = re.compile(r"^(?P<indent> *)\.\. code-block:: *(?P<language>\S+) *$")
 _OPTION = re.compile(r"^ +:(?P<name>[\w-]+):(?P<value>.*)$")
