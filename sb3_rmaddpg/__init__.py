@@ -5,6 +5,7 @@ Importing the package registers ``sb3_rmaddpg/SimultaneousArrival-v0`` with Gymn
 
 from pathlib import Path
 
+from sb3_rmaddpg.common.callbacks import CheckpointCallback, latest_checkpoint
 from sb3_rmaddpg.common.vec_env import ParallelEnvToGym, make_multiagent_vec_env
 from sb3_rmaddpg.envs import make_arrival_vec_env, register_envs
 from sb3_rmaddpg.rmaddpg import MADDPG, RecurrentMADDPG
@@ -15,9 +16,11 @@ register_envs()
 
 __all__ = [
     "MADDPG",
+    "CheckpointCallback",
     "ParallelEnvToGym",
     "RecurrentMADDPG",
     "__version__",
+    "latest_checkpoint",
     "make_arrival_vec_env",
     "make_multiagent_vec_env",
     "register_envs",

@@ -7,7 +7,7 @@ episode's start (where a reset cut an episode short) or past the newest stored s
 ``mask == 0``.
 """
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch as th
@@ -16,6 +16,19 @@ from sb3_rmaddpg.common.type_aliases import LSTMState, RecurrentSequenceSamples,
 
 #: Recurrent state at a sequence's start: stored with the step, or zeros.
 HiddenStateMode = Literal["stored", "zero"]
+
+#: The per-step arrays, each shaped ``(buffer_size, n_envs, ...)``.
+STEP_ARRAYS = (
+    "observations",
+    "next_observations",
+    "actions",
+    "rewards",
+    "terminated",
+    "episode_end",
+    "episode_start",
+    "actor_states",
+    "critic_states",
+)
 
 
 class RecurrentSequenceBuffer:
@@ -96,6 +109,57 @@ class RecurrentSequenceBuffer:
     def size(self) -> int:
         """Number of stored steps per env."""
         return self.buffer_size if self.full else self.pos
+
+    def layout(self) -> dict[str, Any]:
+        """What a saved buffer must share with the one it is loaded into, and its settings and position."""
+        return {
+            "n_envs": self.n_envs,
+            "n_agents": self.n_agents,
+            "obs_dim": self.observations.shape[-1],
+            "action_dim": self.actions.shape[-1],
+            "stored_state_sizes": [self.actor_states.shape[-1], self.critic_states.shape[-1]],
+            "capacity_per_env": self.buffer_size,
+            "sequence_length": self.sequence_length,
+            "hidden_state": self.hidden_state,
+            "burn_in": self.burn_in,
+            "stored_steps_per_env": self.size(),
+            "pos": self.pos,
+            "full": self.full,
+            "max_episode_length": self.max_episode_length,
+        }
+
+    def stored(self) -> dict[str, np.ndarray]:
+        """The stored steps only: rows ``[0, size())`` of every per-step array (views, in ring order), and
+        the lengths of the episodes in progress. With ``pos`` and ``full`` this is the whole buffer: the
+        rest of the capacity has never been written."""
+        arrays = {name: getattr(self, name)[: self.size()] for name in STEP_ARRAYS}
+        return {**arrays, "episode_length": self._episode_length}
+
+    def restore(self, arrays: dict[str, np.ndarray], pos: int, full: bool, max_episode_length: int) -> None:
+        """Fill this (empty) buffer with what :meth:`stored` gave, and go on from there.
+
+        With the same capacity, rows and position are the same, so a seed samples the same batches. With
+        another capacity, the steps are laid out oldest first, and a smaller buffer keeps the newest.
+        """
+        rows = len(arrays["observations"])
+        expected = {name: (rows, *getattr(self, name).shape[1:]) for name in STEP_ARRAYS}
+        expected["episode_length"] = self._episode_length.shape
+        for name, shape in expected.items():
+            if arrays[name].shape != shape:
+                raise ValueError(f"The stored {name} are shaped {arrays[name].shape}, expected {shape}")
+        start = max(rows - self.buffer_size, 0)
+        same_ring = full and rows == self.buffer_size
+        # oldest first where the ring's start moves; a smaller ring keeps the newest steps
+        index = slice(start, rows) if same_ring or not full else np.roll(np.arange(rows), -pos)[start:]
+        kept = rows - start
+        for name in STEP_ARRAYS:
+            getattr(self, name)[:kept] = arrays[name][index]
+        self._episode_length[:] = arrays["episode_length"]
+        if same_ring:
+            self.pos, self.full = pos, True
+        else:
+            self.pos, self.full = kept % self.buffer_size, kept == self.buffer_size
+        self.max_episode_length = max_episode_length
 
     def add(
         self,

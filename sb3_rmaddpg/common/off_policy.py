@@ -22,7 +22,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import (
     GymEnv,
     MaybeCallback,
@@ -35,6 +34,7 @@ from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
+from sb3_rmaddpg.common.save_util import load_buffer, save_buffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
 from sb3_rmaddpg.common.utils import write_atomically
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
@@ -136,7 +136,12 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.policy = self.policy_class(
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         ).to(self.device)
-        self.replay_buffer = RecurrentSequenceBuffer(
+        self.replay_buffer = self._make_replay_buffer()
+        self._convert_train_freq()
+
+    def _make_replay_buffer(self) -> RecurrentSequenceBuffer:
+        """An empty buffer of this model's capacity and settings."""
+        return RecurrentSequenceBuffer(
             self.buffer_size,
             self.n_envs,
             obs_dim=self.policy.obs_dim,
@@ -149,7 +154,6 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             burn_in=self.burn_in,
             device=self.device,
         )
-        self._convert_train_freq()
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_rnn_states", "_metric_sums", "_metric_steps"]
@@ -369,12 +373,19 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         ) as error:
             raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
 
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Save the replay buffer's stored steps (not its empty capacity), atomically, with a header that
+        :meth:`load_replay_buffer` checks (:mod:`~sb3_rmaddpg.common.save_util`); ``.pkl`` is added to a
+        path without a suffix, as in SB3."""
+        save_buffer(path, self)
+
     def load_replay_buffer(
         self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
     ) -> None:
-        """Load a buffer saved by :meth:`save_replay_buffer` (the trajectory in progress is kept)."""
-        buffer = load_from_pkl(path, self.verbose)
-        if not isinstance(buffer, RecurrentSequenceBuffer):
-            raise TypeError(f"{path} holds a {type(buffer).__name__}, not a RecurrentSequenceBuffer")
-        buffer.device = self.device
-        self.replay_buffer = buffer
+        """Load a buffer saved by :meth:`save_replay_buffer` into one of this model's capacity (the trajectory
+        in progress is kept; ``truncate_last_traj`` is SB3's, for HER only).
+
+        :raises ValueError: naming the file, if it is no buffer file of this package (a model zip, truncated,
+            damaged) or comes from a model with other spaces, agents, number of envs or stored states
+        """
+        self.replay_buffer = load_buffer(path, self)

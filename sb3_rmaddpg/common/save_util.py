@@ -1,0 +1,181 @@
+"""Replay-buffer files: only the stored steps, written atomically, with a header that loading checks.
+
+SB3's ``save_replay_buffer`` pickles the whole preallocated buffer: the default 1,000,000 steps make every
+file 179 MB after a few episodes, a kill mid-save leaves a truncated pickle, and loading a wrong file fails
+with a raw pickle error (or later, in ``learn``). Here a buffer file is a zip (uncompressed, as SB3's model
+zips) of a JSON header and one ``.npy`` per array, holding rows ``[0, size())`` only:
+
+- ``header.json``: the format and its version, the model's spaces, agents and number of envs, the
+  buffer's layout and settings (capacity, sequence settings, stored state sizes) and its position;
+- ``<array>.npy``: the per-step arrays, read back without pickle (``allow_pickle=False``).
+
+The zip's CRCs and its directory at the end of the file make a truncated or damaged file fail to load with
+a message naming it. The file is written beside its target and renamed over it
+(:func:`~sb3_rmaddpg.common.utils.write_atomically`), so a kill leaves the previous file or the new one.
+"""
+
+import io
+import json
+import pathlib
+import sys
+import zipfile
+from typing import TYPE_CHECKING, Any, BinaryIO
+
+import numpy as np
+from gymnasium import spaces
+
+from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
+from sb3_rmaddpg.common.utils import write_atomically
+
+if TYPE_CHECKING:
+    from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
+
+FORMAT = "sb3-rmaddpg replay buffer"
+#: Version of the file layout; files of a later version are refused.
+VERSION = 1
+HEADER = "header.json"
+PACKAGE_VERSION = (pathlib.Path(__file__).parents[1] / "version.txt").read_text().strip()
+#: Header entries a buffer must share with the model it is loaded into.
+MUST_MATCH = (
+    "observation_space",
+    "action_space",
+    "n_envs",
+    "agents",
+    "obs_dim",
+    "action_dim",
+    "stored_state_sizes",
+)
+
+PathOrFile = str | pathlib.Path | io.BufferedIOBase
+
+
+def describe_space(space: spaces.Space) -> str:
+    """The space's repr with every bound written out (numpy abbreviates long arrays), to compare and show."""
+    with np.printoptions(threshold=sys.maxsize):
+        return repr(space)
+
+
+def _file_path(path: str | pathlib.Path) -> pathlib.Path:
+    """As SB3's ``open_path``: a path without a suffix gets ``.pkl``."""
+    path = pathlib.Path(path)
+    return path.with_suffix(".pkl") if path.suffix == "" else path
+
+
+def model_header(model: "MultiAgentOffPolicyAlgorithm") -> dict[str, Any]:
+    """What a buffer file records of its model and buffer; loading compares it with the loading model's."""
+    return {
+        "algorithm": type(model).__name__,
+        "observation_space": describe_space(model.observation_space),
+        "action_space": describe_space(model.action_space),
+        "agents": list(model.policy.joint.agents),
+        **model.replay_buffer.layout(),
+    }
+
+
+def save_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> None:
+    """Write the stored steps of ``model``'s buffer, with the header, to ``path`` (atomically) or a file."""
+    arrays = model.replay_buffer.stored()
+    header = {"format": FORMAT, "version": VERSION, "sb3_rmaddpg": PACKAGE_VERSION, **model_header(model)}
+    header["arrays"] = list(arrays)
+
+    def write(file: BinaryIO) -> None:
+        with zipfile.ZipFile(file, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
+            archive.writestr(HEADER, json.dumps(header, indent=2))
+            for name, array in arrays.items():
+                with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.ascontiguousarray(array), allow_pickle=False)
+
+    if isinstance(path, (str, pathlib.Path)):
+        path = _file_path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(path, write)
+    else:
+        write(path)
+
+
+def _not_a_buffer(names: list[str]) -> str:
+    if "policy.pth" in names or "data" in names:
+        return "it is a model zip (written by save()): load it with the algorithm's load()"
+    return f"it is a zip without {HEADER}, not a replay buffer file"
+
+
+def _open(path: PathOrFile) -> tuple[str, zipfile.ZipFile]:
+    """The name to show in errors and the opened archive, after the checks that need no header."""
+    if not isinstance(path, (str, pathlib.Path)):
+        name = getattr(path, "name", "the given file object")
+        source: Any = path
+    else:
+        candidates = [pathlib.Path(path), pathlib.Path(f"{path}.pkl")]
+        found = next((p for p in candidates if p.is_file()), None)
+        if found is None:
+            raise FileNotFoundError(f"No replay buffer file at {path} (nor {path}.pkl)")
+        name, source = str(found), found
+    try:
+        archive = zipfile.ZipFile(source)
+    except (zipfile.BadZipFile, OSError, ValueError) as error:
+        raise ValueError(
+            f"Cannot load a replay buffer from {name}: not a replay buffer file of sb3-rmaddpg (truncated, "
+            f"damaged, or another kind of file, such as a pickle of SB3's own save_replay_buffer): {error}"
+        ) from error
+    if HEADER not in archive.namelist():
+        raise ValueError(f"Cannot load a replay buffer from {name}: {_not_a_buffer(archive.namelist())}")
+    return name, archive
+
+
+def _read_header(name: str, archive: zipfile.ZipFile) -> dict[str, Any]:
+    try:
+        header = json.loads(archive.read(HEADER))
+    except (ValueError, zipfile.BadZipFile, OSError) as error:
+        raise ValueError(f"Cannot load a replay buffer from {name}: damaged {HEADER} ({error})") from error
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ValueError(f"Cannot load a replay buffer from {name}: its {HEADER} is not a {FORMAT!r} header")
+    if not isinstance(header.get("version"), int) or header["version"] > VERSION:
+        raise ValueError(
+            f"Cannot load a replay buffer from {name}: format version {header.get('version')!r}, and this "
+            f"sb3-rmaddpg reads versions up to {VERSION} (upgrade sb3-rmaddpg)"
+        )
+    return header
+
+
+def check_header(name: str, header: dict[str, Any], expected: dict[str, Any]) -> None:
+    """Raise a ``ValueError`` naming the file and every :data:`MUST_MATCH` entry that differs."""
+    differences = [
+        f"{key} is {header.get(key)!r} in the file but {expected[key]!r} in the model"
+        for key in MUST_MATCH
+        if header.get(key) != expected[key]
+    ]
+    if differences:
+        hints = []
+        if header.get("n_envs") != expected["n_envs"]:
+            n_envs = header.get("n_envs")
+            hints.append(f"a buffer has a column per env: load it into a model with n_envs={n_envs}")
+        if header.get("stored_state_sizes") != expected["stored_state_sizes"]:
+            hints.append(
+                "recurrent states are stored with sequence_length set and hidden_state='stored' "
+                f"(file: sequence_length={header.get('sequence_length')!r}, "
+                f"hidden_state={header.get('hidden_state')!r}; model: sequence_length="
+                f"{expected['sequence_length']!r}, hidden_state={expected['hidden_state']!r})"
+            )
+        raise ValueError(
+            f"Cannot load the replay buffer {name} into this {expected['algorithm']}: "
+            + "; ".join(differences + hints)
+        )
+
+
+def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> RecurrentSequenceBuffer:
+    """Check the file's header against ``model``, then read it into a new buffer of ``model``'s capacity."""
+    expected = model_header(model)
+    name, archive = _open(path)
+    with archive:
+        header = _read_header(name, archive)
+        check_header(name, header, expected)
+        try:
+            arrays = {}
+            for key in header["arrays"]:
+                with archive.open(f"{key}.npy") as member:
+                    arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
+            buffer = model._make_replay_buffer()
+            buffer.restore(arrays, header["pos"], header["full"], header["max_episode_length"])
+        except (ValueError, zipfile.BadZipFile, KeyError, EOFError, OSError, TypeError) as error:
+            raise ValueError(f"Cannot load a replay buffer from {name}: damaged file ({error!r})") from error
+    return buffer
