@@ -9,7 +9,7 @@ import torch as th
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from sb3_rmaddpg import make_arrival_vec_env
+from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 
 #: The smallest settings that still train: a few updates within a few dozen steps.
 TINY_NET = {"net_arch": [16], "lstm_hidden_size": 16}
@@ -37,6 +37,20 @@ def _one_thread() -> None:
 def arrival(n_envs: int = 2, seed: int = 0, max_steps: int = 10, **kwargs: Any):
     """The batched arrival env with short episodes."""
     return make_arrival_vec_env(n_envs, seed=seed, max_steps=max_steps, **kwargs)
+
+
+def make_model(variant: str = "lstm", env: Any = None, seed: int = 0, **kwargs: Any) -> RecurrentMADDPG:
+    """A tiny model of one of :data:`VARIANTS`, on ``arrival(2)`` unless ``env`` is given (a class or
+    callable gets two copies); ``kwargs`` override the tiny settings."""
+    policy, net_kwargs, variant_kwargs = VARIANTS[variant]
+    return RecurrentMADDPG(
+        policy,
+        arrival(2) if env is None else env,
+        policy_kwargs={**TINY_NET, **net_kwargs},
+        n_envs=2 if callable(env) else 1,
+        seed=seed,
+        **{**TINY, **variant_kwargs, **kwargs},
+    )
 
 
 def params_of(model) -> dict[str, th.Tensor]:

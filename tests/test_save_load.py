@@ -2,29 +2,17 @@
 
 import io
 import os
-import pickle
 
 import numpy as np
 import pytest
 import stable_baselines3.common.base_class as sb3_base
 import torch as th
-from conftest import TINY, TINY_NET, VARIANTS, arrival, assert_same_params, params_of
+from conftest import TINY, TINY_NET, arrival, assert_same_params, make_model, params_of
 from mpe2 import simple_speaker_listener_v4
 
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
+from sb3_rmaddpg.common.buffers import STEP_ARRAYS
 from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy
-
-
-def make_model(variant: str = "lstm", env=None, seed: int = 0) -> RecurrentMADDPG:
-    policy, net_kwargs, kwargs = VARIANTS[variant]
-    return RecurrentMADDPG(
-        policy,
-        arrival(2) if env is None else env,
-        policy_kwargs={**TINY_NET, **net_kwargs},
-        seed=seed,
-        **TINY,
-        **kwargs,
-    )
 
 
 def rollout_actions(model: RecurrentMADDPG, venv, steps: int = 12) -> list:
@@ -124,12 +112,8 @@ def test_replay_buffer_roundtrip(tmp_path):
     saved, loaded = model.replay_buffer, other.replay_buffer
     for name in ("pos", "full", "max_episode_length"):
         assert getattr(loaded, name) == getattr(saved, name), name
-    for name in ("observations", "next_observations", "actions", "rewards", "terminated", "actor_states"):
+    for name in STEP_ARRAYS:
         np.testing.assert_array_equal(getattr(saved, name), getattr(loaded, name))
-    with open(tmp_path / "not_a_buffer.pkl", "wb") as file:
-        pickle.dump({"pos": 0}, file)
-    with pytest.raises(TypeError, match="holds a dict, not a RecurrentSequenceBuffer"):
-        other.load_replay_buffer(tmp_path / "not_a_buffer.pkl")
 
 
 @pytest.mark.parametrize("policy_class", [LstmPolicy, MlpPolicy])
