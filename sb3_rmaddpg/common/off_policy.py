@@ -1,13 +1,13 @@
 """MultiAgentOffPolicyAlgorithm: SB3's off-policy machinery for teams of agents with recurrent state.
 
 It subclasses SB3's ``OffPolicyAlgorithm`` (not only ``BaseAlgorithm``) so that ``learn()``,
-``train_freq``/``gradient_steps``/``learning_starts``, callbacks, the logger, the progress bar,
-``save``/``load`` and ``save_replay_buffer`` are SB3's own code. What it adds is only what a team
-needs: envs adapted at the boundary (:mod:`sb3_rmaddpg.common.vec_env`), a rollout loop that carries
-and resets the actors' and critics' recurrent state per env, a sequence replay buffer, per-episode
-means of the env's numeric ``info`` metrics, ``predict`` with ``state``/``episode_start`` as
-sb3-contrib's RecurrentPPO, and saves that never leave a half-written file. Subclasses implement
-``train()`` only.
+``train_freq``/``gradient_steps``/``learning_starts``, callbacks, the logger, the progress bar and
+``save``/``load`` are SB3's own code. What it adds is only what a team needs: envs adapted at the
+boundary (:mod:`sb3_rmaddpg.common.vec_env`), a rollout loop that carries and resets the actors' and
+critics' recurrent state per env, a sequence replay buffer, per-episode means of the env's numeric
+``info`` metrics, ``predict`` with ``state``/``episode_start`` as sb3-contrib's RecurrentPPO, saves that
+never leave a half-written file, and replay-buffer files that hold only the stored steps and are checked
+on load (:mod:`sb3_rmaddpg.common.save_util`). Subclasses implement ``train()`` only.
 """
 
 import io
