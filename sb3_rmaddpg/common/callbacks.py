@@ -68,7 +68,7 @@ def latest_checkpoint(
     """
     folder = Path(save_path)
     pattern = re.compile(rf"^{re.escape(name_prefix)}_(\d+)_steps\.zip$")
-    found = (pattern.match(path.name) for path in folder.glob(f"{name_prefix}_*_steps.zip"))
+    found = (pattern.match(path.name) for path in folder.iterdir()) if folder.is_dir() else ()
     for steps in sorted((int(match[1]) for match in found if match), reverse=True):
         model = folder / f"{name_prefix}_{steps}_steps.zip"
         buffer = folder / f"{name_prefix}_replay_buffer_{steps}_steps.pkl" if replay_buffer else None
