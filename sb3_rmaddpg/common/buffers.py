@@ -12,6 +12,7 @@ from typing import Any, Literal
 import numpy as np
 import torch as th
 
+from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.type_aliases import LSTMState, RecurrentSequenceSamples, RNNStates
 
 #: Recurrent state at a sequence's start: stored with the step, or zeros.
@@ -64,17 +65,10 @@ class RecurrentSequenceBuffer:
         burn_in: int = 0,
         device: th.device | str = "cpu",
     ) -> None:
-        if hidden_state not in ("stored", "zero"):
-            raise ValueError(f"hidden_state must be 'stored' or 'zero', got {hidden_state!r}")
-        if sequence_length is not None and sequence_length < 1:
-            raise ValueError(f"sequence_length must be None (whole episodes) or >= 1, got {sequence_length}")
-        if burn_in < 0:
-            raise ValueError(f"burn_in must be >= 0, got {burn_in}")
-        if burn_in and sequence_length is None:
-            raise ValueError(
-                f"burn_in={burn_in} needs a sequence_length: whole episodes start from their true (zero) "
-                "state, so a burn-in would only drop each episode's first steps from the loss"
-            )
+        self.check_settings(sequence_length, hidden_state, burn_in)
+        validation.integer("buffer_size", buffer_size, minimum=1)
+        validation.integer("n_envs", n_envs, minimum=1)
+        validation.integer("n_agents", n_agents, minimum=1)
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.n_envs, self.n_agents = n_envs, n_agents
         self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
@@ -100,6 +94,20 @@ class RecurrentSequenceBuffer:
         )
         self._episode_length = np.zeros(n_envs, dtype=np.int64)
         self.max_episode_length = 1
+
+    @staticmethod
+    def check_settings(sequence_length: int | None, hidden_state: str, burn_in: int) -> None:
+        """The rules for the replay settings (the algorithm checks them too, before it builds the env)."""
+        validation.integer("sequence_length", sequence_length, minimum=1, none_ok=True)
+        validation.choice("hidden_state", hidden_state, ("stored", "zero"))
+        validation.integer("burn_in", burn_in, minimum=0)
+        validation.require(
+            not burn_in or sequence_length is not None,
+            "burn_in",
+            burn_in,
+            "0 without a sequence_length: whole episodes start from their true (zero) state, so a burn-in "
+            "would only drop each episode's first steps from the loss",
+        )
 
     @property
     def stores_states(self) -> bool:
@@ -187,6 +195,13 @@ class RecurrentSequenceBuffer:
                     storage[p] = np.stack([s.cpu().numpy() for s in state]).transpose(2, 0, 1, 3)
         self._episode_length = np.where(episode_start, 1, self._episode_length + 1)
         self.max_episode_length = max(self.max_episode_length, int(self._episode_length.max()))
+        validation.require(
+            self.sequence_length is not None or self.max_episode_length <= self.buffer_size,
+            "buffer_size",
+            self.buffer_size * self.n_envs,
+            f"at least n_envs x the episode length ({self.n_envs} x {self.max_episode_length} steps so "
+            "far) to replay whole episodes (sequence_length=None); raise it or set a sequence_length",
+        )
         self.pos = (p + 1) % self.buffer_size
         self.full = self.full or self.pos == 0
 
@@ -206,6 +221,13 @@ class RecurrentSequenceBuffer:
         episodes."""
         if self.size() == 0:
             raise RuntimeError("Cannot sample from an empty buffer")
+        validation.require(
+            self.max_episode_length > self.burn_in or not self.episode_end[: self.size()].any(),
+            "burn_in",
+            self.burn_in,
+            f"below the episode length (the longest episode stored has {self.max_episode_length} steps): "
+            "every step of a shorter episode is burn-in, none is left to learn from",
+        )
         rows, envs = self._starts(batch_size)
         steps = (
             self.max_episode_length if self.sequence_length is None else self.burn_in + self.sequence_length
@@ -222,7 +244,8 @@ class RecurrentSequenceBuffer:
         later_starts[:, 0] = False
         boundaries_before = np.cumsum(ends, axis=1) - ends + np.cumsum(later_starts, axis=1)
         mask = (offsets < available[:, None]) & (boundaries_before == 0)
-        steps = int(mask.sum(axis=1).max())  # trim padding common to the whole batch
+        # trim padding common to the whole batch, keeping one step past burn-in (all padding if need be)
+        steps = max(int(mask.sum(axis=1).max()), self.burn_in + 1)
         index, mask = index[:, :steps], mask[:, :steps]
         states = RNNStates(
             self._start_state(self.actor_states, rows, envs, self.actor_state_size, batch_size),

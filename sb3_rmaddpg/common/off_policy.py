@@ -13,7 +13,7 @@ on load (:mod:`sb3_rmaddpg.common.save_util`). Subclasses implement ``train()`` 
 import io
 import pathlib
 from collections import deque
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -22,6 +22,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import (
     GymEnv,
     MaybeCallback,
@@ -33,6 +34,7 @@ from stable_baselines3.common.type_aliases import (
 from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
 from sb3_rmaddpg.common.save_util import load_buffer, save_buffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
@@ -58,6 +60,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     """
 
     replay_buffer: RecurrentSequenceBuffer
+    #: What ``policy`` must derive from, when given as a class.
+    policy_base: ClassVar[type[BasePolicy]] = BasePolicy
 
     def __init__(
         self,
@@ -86,10 +90,22 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         seed: int | None = None,
         _init_setup_model: bool = True,
     ) -> None:
-        if isinstance(policy, str):
-            if policy not in self.policy_aliases:
-                raise ValueError(f"Unknown policy {policy!r}; choose one of {sorted(self.policy_aliases)}")
-            policy = self.policy_aliases[policy]
+        policy = self._check_policy(policy)
+        learning_rate = validation.learning_rate("learning_rate", learning_rate)
+        buffer_size = validation.integer("buffer_size", buffer_size, minimum=1)
+        learning_starts = validation.integer("learning_starts", learning_starts, minimum=0)
+        batch_size = validation.integer("batch_size", batch_size, minimum=1)
+        tau = validation.number("tau", tau, 0, 1, low_open=True)
+        gamma = validation.number("gamma", gamma, 0, 1)
+        train_freq = validation.train_freq(train_freq)
+        # -1: as many updates as steps collected (SB3's convention); 0 would never train
+        gradient_steps = validation.integer("gradient_steps", gradient_steps, minimum=1, also=(-1,))
+        RecurrentSequenceBuffer.check_settings(sequence_length, hidden_state, burn_in)
+        stats_window_size = validation.integer("stats_window_size", stats_window_size, minimum=1)
+        verbose = validation.integer("verbose", verbose, minimum=0)
+        seed = validation.integer("seed", seed, minimum=0, none_ok=True)
+        validation.boolean("monitor_wrapper", monitor_wrapper)
+        policy_kwargs = validation.keywords("policy_kwargs", policy_kwargs)
         if env is not None:
             env = make_multiagent_vec_env(
                 env, n_envs, seed, vec_env_cls, env_kwargs, monitor_wrapper=monitor_wrapper
@@ -131,6 +147,12 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         return BaseAlgorithm._wrap_env(venv, verbose, monitor_wrapper)
 
     def _setup_model(self) -> None:
+        validation.require(
+            getattr(self, "observation_space", None) is not None,
+            "env",
+            None,
+            "an env id, env, PettingZoo ParallelEnv, callable or VecEnv (None only inside load)",
+        )
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(
@@ -154,6 +176,21 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             burn_in=self.burn_in,
             device=self.device,
         )
+
+    @classmethod
+    def _check_policy(cls, policy: Any) -> type:
+        """An alias of ``policy_aliases`` or a subclass of ``policy_base``, as the class to build."""
+        allowed = f"one of {sorted(cls.policy_aliases)} or a subclass of {cls.policy_base.__qualname__}"
+        if isinstance(policy, str):
+            validation.require(policy in cls.policy_aliases, "policy", policy, allowed)
+            return cls.policy_aliases[policy]
+        if isinstance(policy, type) and not issubclass(policy, cls.policy_base):
+            raise TypeError(
+                f"policy={policy.__module__}.{policy.__qualname__} is not allowed: policy must be {allowed} "
+                f"for {cls.__name__}. A model saved by another algorithm (R-MADDPG's LstmPolicy, SB3's TD3, "
+                "...) loads only with the class that saved it."
+            )
+        return validation.subclass("policy", policy, cls.policy_base, allowed)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_rnn_states", "_metric_sums", "_metric_steps"]
@@ -213,6 +250,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             obs = joint.flatten_obs(self._last_obs)
             joint.check_finite(obs)
+            joint.warn_out_of_bounds(obs)
             states = self._rnn_states
             if self._last_episode_starts.any():  # else the reset would multiply every state by one
                 starts = th.as_tensor(self._last_episode_starts, device=self.device)
@@ -303,21 +341,26 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         :return: the actions (in the env's own format) and the next state
         """
         joint = self.policy.joint
-        batched = joint.is_batched(observation)
-        obs = joint.flatten_obs(observation if batched else joint.batch(observation))
-        if obs.shape[1] != self.policy.obs_dim:
-            raise ValueError(
-                f"Observation has {obs.shape[1]} values per env, expected {self.policy.obs_dim} "
-                f"for observation space {self.observation_space}"
-            )
-        n_envs = len(obs)
+        obs, batched = joint.check_observation(observation)
+        validation.boolean("deterministic", deterministic)
+        n_envs, size = len(obs), self.policy.actor_state_size
         if state is None:
             actor_state = self.policy.initial_state(n_envs).actor
         else:
-            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in state)
+            what = f"(h, c) as the previous call returned, each (n_agents, n_envs, {size}) for this model"
+            if not isinstance(state, (tuple, list)) or len(state) != 2:
+                raise TypeError(f"state must be a pair (h, c): {what}; got {type(state).__name__}")
+            shape = (joint.n_agents, n_envs, size)
+            actor_state = tuple(
+                th.as_tensor(
+                    validation.array(f"state[{i}]", s, shape, what), dtype=th.float32, device=self.device
+                )
+                for i, s in enumerate(state)
+            )
         if episode_start is not None:
-            starts = th.as_tensor(np.asarray(episode_start, dtype=bool), device=self.device)
-            actor_state = self.policy.reset_state(actor_state, starts)
+            flags = [episode_start] if np.ndim(episode_start) == 0 else episode_start
+            starts = validation.array("episode_start", flags, (n_envs,), "one flag per env", flags=True)
+            actor_state = self.policy.reset_state(actor_state, th.as_tensor(starts, device=self.device))
         self.policy.set_training_mode(False)
         obs_tensor = th.as_tensor(obs, device=self.device)
         actions, _, actor_state = self.policy.act(obs_tensor, actor_state, deterministic)

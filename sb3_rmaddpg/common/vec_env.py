@@ -15,6 +15,7 @@ Past this module the algorithm sees only ``(n_envs, obs_dim_total)`` arrays: the
 observations side by side, in agent order.
 """
 
+import warnings
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -26,6 +27,8 @@ from pettingzoo.utils.env import AECEnv, ParallelEnv
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, is_vecenv_wrapped
+
+from sb3_rmaddpg.common import validation
 
 #: info keys that are bookkeeping, not metrics to log.
 RESERVED_INFO_KEYS = frozenset({"terminal_observation", "episode", "TimeLimit.truncated", "agent_rewards"})
@@ -72,6 +75,18 @@ class JointSpaces:
                 )
         self.obs_dims = [int(np.prod(space.shape)) for space in self.observation_spaces]
         self.observation_space, self.action_space = observation_space, action_space
+        for agent, space in zip(self.agents, self.observation_spaces):
+            if space.dtype == np.uint8 and len(space.shape) >= 2:
+                warnings.warn(
+                    f"The observation of {agent} looks like an image ({space}): it is flattened to "
+                    f"{int(np.prod(space.shape))} inputs of fully connected networks, unscaled (0 to 255). "
+                    "If that is not meant, give the env a feature vector (or scale it in a wrapper).",
+                    stacklevel=2,
+                )
+        self._low = np.concatenate([np.ravel(s.low) for s in self.observation_spaces]).astype(np.float64)
+        self._high = np.concatenate([np.ravel(s.high) for s in self.observation_spaces]).astype(np.float64)
+        self._bounded = bool(np.isfinite(self._low).any() or np.isfinite(self._high).any())
+        self._warned_bounds = False
 
     @property
     def n_agents(self) -> int:
@@ -89,6 +104,63 @@ class JointSpaces:
             if not np.isfinite(flat_obs[:, lo:hi]).all()
         ]
         raise ValueError(f"Non-finite observation (NaN or inf) for agent(s) {bad}; check the env")
+
+    def warn_out_of_bounds(self, flat_obs: np.ndarray) -> None:
+        """Warn once (per model) when an observation leaves the observation space's declared bounds.
+
+        A warning, not an error: envs often declare loose or slightly wrong bounds and still train well,
+        but a value far outside them usually means a scaling bug or spaces that do not match the env.
+        """
+        if self._warned_bounds or not self._bounded:
+            return
+        tolerance = 1e-5 * (1.0 + np.abs(np.nan_to_num(self._low, posinf=0, neginf=0)))
+        outside = (flat_obs < self._low - tolerance) | (flat_obs > self._high + tolerance)
+        if not outside.any():
+            return
+        self._warned_bounds = True
+        env, col = np.argwhere(outside)[0]
+        agent = self.agents[int(np.searchsorted(np.cumsum(self.obs_dims), col, side="right"))]
+        warnings.warn(
+            f"Observation outside the observation space's bounds: {agent} has {flat_obs[env, col]:g} where "
+            f"[{self._low[col]:g}, {self._high[col]:g}] is declared (env {env}, flat index {col}; "
+            f"{int(outside.sum())} values outside). The networks see it as it is; check the env's "
+            "observation_space. Said once per model.",
+            stacklevel=3,
+        )
+
+    def check_observation(self, observation: Any) -> tuple[np.ndarray, bool]:
+        """``predict``'s observation -> ``(flat (n_envs, obs_dim) float32, batched)``, or an error naming
+        what is wrong: an agent missing or unknown, a shape matching neither one env nor a batch, NaN."""
+        if self.layout == "dict":
+            shapes = {a: s.shape for a, s in zip(self.agents, self.observation_spaces)}
+            if not isinstance(observation, dict) or set(observation) != set(self.agents):
+                keys = sorted(observation) if isinstance(observation, dict) else None
+                raise TypeError(
+                    f"observation must be a dict keyed by agent with keys {self.agents}; got "
+                    f"{type(observation).__name__} with keys {keys}"
+                )
+            arrays = {a: validation.numeric(f"observation[{a!r}]", observation[a]) for a in self.agents}
+        else:
+            shapes = {"observation": self.observation_space.shape}
+            arrays = {"observation": validation.numeric("observation", observation)}
+        batched = {key: value.shape[1:] == shapes[key] for key, value in arrays.items()}
+        for key, value in arrays.items():
+            if value.shape != shapes[key] and not batched[key]:
+                raise ValueError(
+                    f"observation has shape {value.shape} for {key}: expected {shapes[key]} (one env) or "
+                    f"(n_envs, *{shapes[key]}) (a batch) for observation space {self.observation_space}"
+                )
+        if len({value.shape[0] if batched[key] else None for key, value in arrays.items()}) > 1:
+            raise ValueError(
+                f"observation is batched for some agents and not others, or with different numbers of envs: "
+                f"shapes {[value.shape for value in arrays.values()]}"
+            )
+        is_batched = next(iter(batched.values()))
+        obs = observation if self.layout == "dict" else arrays["observation"]
+        flat = self.flatten_obs(obs if is_batched else self.batch(obs))
+        self.check_finite(flat)
+        self.warn_out_of_bounds(flat)
+        return flat, is_batched
 
     def is_batched(self, obs: np.ndarray | dict[str, np.ndarray]) -> bool:
         """Whether ``obs`` has a leading env axis (as from a VecEnv) or is a single env's observation."""
@@ -218,6 +290,17 @@ class ParallelEnvToGym(gym.Env):
 
     def step(self, action: dict[str, Any]) -> tuple[dict, float, bool, bool, dict]:
         """Step every agent with ``action`` keyed by agent; the episode ends for all at once."""
+        if not isinstance(action, dict):
+            raise TypeError(
+                f"action must be a dict keyed by agent {self.agents}; got {type(action).__name__}"
+            )
+        if set(action) != set(self.agents):
+            unknown = sorted(set(action) - set(self.agents), key=str)
+            missing = sorted(set(self.agents) - set(action))
+            raise ValueError(
+                f"action must have one entry per agent {self.agents}: unknown agent(s) {unknown}, "
+                f"missing {missing}"
+            )
         obs, rewards, terminations, truncations, infos = self.env.step(action)
         self._check_agents(obs, "in step")
         done = {agent: terminations[agent] or truncations[agent] for agent in self.agents}
@@ -284,6 +367,10 @@ def make_multiagent_vec_env(
 
     :raises ValueError: if the env is not multi-agent (see :class:`JointSpaces`).
     """
+    n_envs = validation.integer("n_envs", n_envs, minimum=1)
+    env_kwargs = validation.keywords("env_kwargs", env_kwargs)
+    if vec_env_cls is not None:
+        validation.subclass("vec_env_cls", vec_env_cls, VecEnv)
     if isinstance(env, VecEnv):
         if n_envs not in (1, env.num_envs) or env_kwargs or vec_env_cls is not None:
             raise ValueError(

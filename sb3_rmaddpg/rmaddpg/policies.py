@@ -20,6 +20,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.distributions import ActionCodec, make_codec
 from sb3_rmaddpg.common.networks import GroupNet
 from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
@@ -61,26 +62,24 @@ class RMADDPGPolicy(BasePolicy):
         super().__init__(
             observation_space,
             action_space,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
+            optimizer_class=validation.subclass("optimizer_class", optimizer_class, th.optim.Optimizer),
+            optimizer_kwargs=validation.keywords("optimizer_kwargs", optimizer_kwargs),
             normalize_images=False,
         )
-        if lstm_hidden_size < 1:
-            raise ValueError(f"lstm_hidden_size must be >= 1, got {lstm_hidden_size}")
+        self.lstm_hidden_size = validation.integer("lstm_hidden_size", lstm_hidden_size, minimum=1)
         # SB3's off-policy dict form (pi=..., qf=...) would be read as its keys: actors and critics share one
-        widths = [] if net_arch is None else net_arch
-        if not isinstance(widths, (list, tuple)) or not all(
-            isinstance(w, (int, np.integer)) and w >= 1 for w in widths
-        ):
-            raise ValueError(
-                f"net_arch must be a list of layer widths >= 1, shared by actors and critics; got {widths!r}"
-            )
-        self.net_arch = [64] if net_arch is None else list(net_arch)
-        self.lstm_hidden_size = lstm_hidden_size
-        self.recurrent_actor, self.recurrent_critic = recurrent_actor, recurrent_critic
-        self.share_parameters = share_parameters
-        self.gumbel_temperature, self.exploration_noise = gumbel_temperature, exploration_noise
-        self.activation_fn = activation_fn
+        widths = validation.layer_widths(
+            "net_arch", net_arch, "shared by actors and critics, or None for [64]"
+        )
+        self.net_arch = [64] if widths is None else widths
+        self.recurrent_actor = validation.boolean("recurrent_actor", recurrent_actor)
+        self.recurrent_critic = validation.boolean("recurrent_critic", recurrent_critic)
+        self.share_parameters = validation.boolean("share_parameters", share_parameters)
+        self.gumbel_temperature = validation.number(
+            "gumbel_temperature", gumbel_temperature, 0, low_open=True
+        )
+        self.exploration_noise = validation.number("exploration_noise", exploration_noise, 0)
+        self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
         self.joint = JointSpaces(observation_space, action_space)
         self._build(lr_schedule)
 

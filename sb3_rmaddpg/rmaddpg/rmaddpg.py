@@ -20,7 +20,9 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.buffers import HiddenStateMode
+from sb3_rmaddpg.common.divergence import DIVERGENCE_THRESHOLD, UpdateGuard
 from sb3_rmaddpg.common.networks import clip_grad_norm_per_member
 from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
@@ -47,10 +49,15 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
     :param sequence_length: steps per replayed sequence (``None``: whole episodes)
     :param hidden_state: ``"stored"`` (the paper's) or ``"zero"`` recurrent state at sequence starts
     :param burn_in: steps at each sequence start that only warm the recurrent state (R2D2)
+    :param divergence_threshold: an update that makes any weight non-finite or larger than this in
+        absolute value is undone and stops training (see
+        :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "LstmPolicy": LstmPolicy}
     policy: RMADDPGPolicy
+    #: What ``policy`` must be (a class, or an alias of ``policy_aliases``).
+    policy_base: ClassVar[type[RMADDPGPolicy]] = RMADDPGPolicy
 
     def __init__(
         self,
@@ -69,6 +76,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         sequence_length: int | None = None,
         hidden_state: HiddenStateMode = "stored",
         burn_in: int = 0,
+        divergence_threshold: float = DIVERGENCE_THRESHOLD,
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
@@ -80,8 +88,11 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         seed: int | None = None,
         _init_setup_model: bool = True,
     ) -> None:
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.max_grad_norm = validation.number("max_grad_norm", max_grad_norm, 0, low_open=True)
+        self.actor_regularization = validation.number("actor_regularization", actor_regularization, 0)
+        self.divergence_threshold = validation.number(
+            "divergence_threshold", divergence_threshold, 0, low_open=True
+        )
         super().__init__(
             policy,
             env,
@@ -107,8 +118,6 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             seed=seed,
             _init_setup_model=False,
         )
-        self.max_grad_norm = max_grad_norm
-        self.actor_regularization = actor_regularization
         if _init_setup_model:
             self._setup_model()
 
@@ -117,8 +126,14 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])
         critic_losses, actor_losses = [], []
+        guard = UpdateGuard(
+            self.policy,
+            [self.policy.actor_optimizer, self.policy.critic_optimizer],
+            self.divergence_threshold,
+        )
         for _ in range(gradient_steps):
-            critic_loss, actor_loss = self._update(self.replay_buffer.sample(batch_size))
+            with guard.update(f"Update {self._n_updates}", self._describe_diverged):
+                critic_loss, actor_loss = self._update(self.replay_buffer.sample(batch_size))
             critic_losses.append(critic_loss)
             actor_losses.append(actor_loss)
             self._n_updates += 1
@@ -131,15 +146,32 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             self.logger.record(f"train/actor_loss_{agent}", float(actor))
 
     def _check_finite(self, losses: th.Tensor, name: str) -> None:
-        """Stop before a non-finite loss touches the weights, naming the agent and the loss."""
+        """Stop before a non-finite loss is back-propagated, naming the agent and the loss (``train``'s
+        :class:`~sb3_rmaddpg.common.divergence.UpdateGuard` then undoes the update's earlier steps)."""
         if not th.isfinite(losses).all():
             agents = [a for a, ok in zip(self.policy.joint.agents, th.isfinite(losses).tolist()) if not ok]
             raise FloatingPointError(
                 f"Non-finite {name} loss for agent(s) {agents} at update {self._n_updates}: "
-                f"{losses.tolist()}. Training stopped before applying it, so the weights and any saved "
-                "checkpoint are the last good ones. Check the env's observations and rewards for NaN/inf, "
-                "or lower the learning rate."
+                f"{losses.tolist()}."
             )
+
+    def _describe_diverged(self, diverged: dict[str, tuple[list[int], float]]) -> str:
+        """Name the networks and agents of :meth:`UpdateGuard.diverged`'s weights, for the error."""
+        policy, agents_of = self.policy, {}
+        for name, (members, _) in diverged.items():
+            net, rest = name.split(".", 1)
+            network = net.removesuffix("_target")
+            group = (
+                policy.groups[int(rest.split(".")[0])]
+                if network == "actors"
+                else range(policy.joint.n_agents)
+            )
+            hit = list(group) if policy.share_parameters else [list(group)[m] for m in members]
+            agents_of.setdefault(network.removesuffix("s"), set()).update(hit)
+        return " and ".join(
+            f"the {net} weights of agent(s) {[policy.joint.agents[a] for a in sorted(hit)]}"
+            for net, hit in agents_of.items()
+        )
 
     def _update(self, data: RecurrentSequenceSamples) -> tuple[np.ndarray, np.ndarray]:
         """One MADDPG update of every agent's critic, then actor, then the targets.
@@ -198,3 +230,4 @@ class MADDPG(RecurrentMADDPG):
     """MADDPG (Lowe et al. 2017): :class:`RecurrentMADDPG` restricted to the non-recurrent policy."""
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_base: ClassVar[type[RMADDPGPolicy]] = MlpPolicy

@@ -1,0 +1,176 @@
+"""One rule per kind of argument, so every constructor checks an argument the same way.
+
+Each function raises with the argument's name, the value given and what is allowed, and returns the
+value (an ``np.integer`` as a plain ``int``), so a constructor reads ``x = integer("x", x, minimum=1)``.
+A wrong *kind* of value (a string for a number) is a ``TypeError``; a value of the right kind outside
+what is allowed (``2.5`` steps, ``tau=0``) a ``ValueError``.
+"""
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+
+def _fail(name: str, value: Any, allowed: str, error: type[Exception] = ValueError) -> None:
+    raise error(f"{name}={value!r} is not allowed: {name} must be {allowed}")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def integer(name: str, value: Any, minimum: int, *, also: Sequence[int] = (), none_ok: bool = False) -> Any:
+    """An integer ``>= minimum`` (or one of ``also``, or None where ``none_ok``): counts of steps or items.
+
+    Floats are refused even when whole: ``2.5`` steps has no meaning and ``1e6`` hides a typo as easily.
+    """
+    extra = "".join(f" or {v}" for v in also) + (" or None" if none_ok else "")
+    allowed = f"an integer >= {minimum}{extra}"
+    if value is None and none_ok:
+        return None
+    if not _is_number(value):
+        _fail(name, value, allowed, TypeError)
+    if not isinstance(value, (int, np.integer)):
+        _fail(name, value, allowed)
+    if value < minimum and value not in also:
+        _fail(name, value, allowed)
+    return int(value)
+
+
+def number(
+    name: str,
+    value: Any,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """A finite real number in the interval from ``low`` to ``high`` (each end open or closed)."""
+    left, right = "(" if low_open else "[", ")" if high_open else "]"
+    if math.isinf(high):
+        allowed = f"a finite number {'>' if low_open else '>='} {low:g}"
+    else:
+        allowed = f"a number in {left}{low:g}, {high:g}{right}"
+    if not _is_number(value):
+        _fail(name, value, allowed, TypeError)
+    if not math.isfinite(value) or value < low or value > high or (low_open and value == low):
+        _fail(name, value, allowed)
+    if high_open and value == high:
+        _fail(name, value, allowed)
+    return float(value)
+
+
+def learning_rate(name: str, value: Any) -> Any:
+    """A positive finite rate, or a schedule (progress remaining in [0, 1] -> rate) that gives one."""
+    allowed = "a finite number > 0, or a callable of the progress remaining (1 to 0) returning one"
+    if callable(value):
+        for progress in (1.0, 0.0):
+            rate = value(progress)
+            if not _is_number(rate) or not math.isfinite(rate) or rate <= 0:
+                _fail(name, value, f"{allowed}; the schedule gives {rate!r} at progress {progress}")
+        return value
+    if not _is_number(value):
+        _fail(name, value, allowed, TypeError)
+    if not math.isfinite(value) or value <= 0:
+        _fail(name, value, allowed)
+    return float(value)
+
+
+def train_freq(value: Any) -> Any:
+    """``n`` or ``(n, "step" | "episode")``, ``n >= 1``: with ``n <= 0`` ``learn()`` would spin forever."""
+    allowed = "an integer >= 1, or a pair (integer >= 1, 'step' or 'episode')"
+    pair = value if isinstance(value, (tuple, list)) else (value, "step")
+    if len(pair) != 2 or pair[1] not in ("step", "episode"):
+        _fail("train_freq", value, allowed, TypeError if not isinstance(value, (tuple, list)) else ValueError)
+    if not _is_number(pair[0]):
+        _fail("train_freq", value, allowed, TypeError)
+    if not isinstance(pair[0], (int, np.integer)) or pair[0] < 1:
+        _fail("train_freq", value, allowed)
+    return (int(pair[0]), pair[1]) if isinstance(value, (tuple, list)) else int(value)
+
+
+def layer_widths(name: str, value: Any, note: str) -> list[int] | None:
+    """A list of layer widths, each an integer >= 1 (None passes through, for the caller's default)."""
+    if value is None:
+        return None
+    ok = isinstance(value, (list, tuple)) and all(
+        isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in value
+    )
+    if not ok:
+        _fail(name, value, f"a list of layer widths, integers >= 1 ({note})")
+    return [int(w) for w in value]
+
+
+def numeric(name: str, value: Any) -> np.ndarray:
+    """An array of numbers (any shape), as NumPy: strings, ragged lists and None are refused."""
+    allowed = "an array of numbers"
+    if value is None or isinstance(value, (str, bytes, dict)):
+        _fail(name, value, allowed, TypeError)
+    try:
+        result = np.asarray(value.detach().cpu() if hasattr(value, "detach") else value)
+    except (TypeError, ValueError):  # ragged nested lists
+        _fail(name, value, allowed, TypeError)
+    if result.dtype.kind not in "biuf":
+        _fail(name, value, allowed, TypeError)
+    return result
+
+
+def array(name: str, value: Any, shape: tuple[int, ...], what: str, *, flags: bool = False) -> np.ndarray:
+    """An array of exactly ``shape``: finite numbers, or (``flags``) booleans / 0-1 values, as a NumPy array.
+
+    :param what: what the array means, for the error (``"(h, c) per agent and env"``)
+    """
+    kind = "booleans (or 0/1)" if flags else "finite numbers"
+    allowed = f"an array of {kind} shaped {shape}: {what}"
+    try:
+        result = numeric(name, value)
+    except TypeError:
+        _fail(name, value, allowed, TypeError)
+    if result.shape != shape:
+        _fail(name, f"<array of shape {result.shape}>", allowed)
+    if flags and not np.isin(result, (0, 1)).all():
+        _fail(name, value, allowed)
+    if not flags and not np.isfinite(result).all():
+        _fail(name, "<array holding NaN or inf>", allowed)
+    return result.astype(bool) if flags else result
+
+
+def choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
+    """One of a fixed set of values."""
+    if not any(value == c and type(value) is type(c) for c in choices):
+        _fail(name, value, "one of " + ", ".join(repr(c) for c in choices))
+    return value
+
+
+def boolean(name: str, value: Any) -> bool:
+    """True or False (a string such as ``"yes"`` or ``"False"`` is refused, not read as truthy)."""
+    if not isinstance(value, (bool, np.bool_)):
+        _fail(name, value, "True or False", TypeError)
+    return bool(value)
+
+
+def subclass(name: str, value: Any, base: type, what: str = "") -> type:
+    """A class derived from ``base``."""
+    if not (isinstance(value, type) and issubclass(value, base)):
+        _fail(name, value, what or f"a subclass of {base.__module__}.{base.__qualname__}", TypeError)
+    return value
+
+
+def keywords(name: str, value: Any) -> dict[str, Any]:
+    """A dict of keyword arguments (or None for none)."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+        _fail(name, value, "a dict of keyword arguments or None", TypeError)
+    return value
+
+
+def require(ok: bool, name: str, value: Any, allowed: str) -> None:
+    """A rule that depends on other arguments (``burn_in`` below the episode length, ...)."""
+    if not ok:
+        _fail(name, value, allowed)
