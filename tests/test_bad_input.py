@@ -1,132 +1,67 @@
-"""Bad input gets a clear error naming the problem; a non-finite loss stops training before it does harm."""
+"""Bad input gets a clear error naming the argument; a non-finite or exploding update is undone and stops
+training before it reaches the weights or a checkpoint.
+
+The catalogue of bad inputs (with the exception and the message each must give) is in ``bad_inputs.py`` and
+``bad_inputs_use.py``; ``benchmarks/bad_input_table.py`` runs the same cases into a table.
+"""
+
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY, TINY_NET, BoxTeamEnv, NaNRewardWrapper, TinyParallelEnv, arrival, params_of
-from gymnasium import spaces
-from mpe2 import simple_spread_v4
+from bad_inputs import ALGORITHM, BUFFER, ENVS, POLICY, Case
+from bad_inputs import WARNINGS as CONSTRUCTION_WARNINGS
+from bad_inputs_use import LOAD, PREDICT
+from bad_inputs_use import WARNINGS as PREDICT_WARNINGS
+from conftest import (
+    TINY,
+    TINY_NET,
+    BoxTeamEnv,
+    NaNRewardWrapper,
+    TinyParallelEnv,
+    arrival,
+    assert_same_params,
+    params_of,
+)
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from sb3_rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg.common.divergence import DIVERGENCE_THRESHOLD
+
+ERRORS = ALGORITHM + POLICY + BUFFER + ENVS + PREDICT + LOAD
+WARNINGS = CONSTRUCTION_WARNINGS + PREDICT_WARNINGS
 
 
-class JointEnv(gym.Env):
-    """A Gymnasium env with whatever spaces the test gives it."""
-
-    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
-        self.observation_space, self.action_space = observation_space, action_space
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        return self.observation_space.sample(), {}
-
-    def step(self, action):
-        return self.observation_space.sample(), 0.0, False, False, {}
+def test_the_catalogue_is_large_and_every_id_unique():
+    assert len(ERRORS) + len(WARNINGS) >= 150
+    assert len({(c.area, c.id) for c in ERRORS + WARNINGS}) == len(ERRORS + WARNINGS)
 
 
-BOX2 = spaces.Box(-1.0, 1.0, shape=(2, 3), dtype=np.float32)
+@pytest.mark.parametrize("case", ERRORS, ids=[f"{c.area}:{c.id}" for c in ERRORS])
+def test_bad_input_is_named(case: Case) -> None:
+    with pytest.raises(case.error, match=case.match):
+        case.run()
 
 
-@pytest.mark.parametrize(
-    ("env", "error", "match"),
-    [
-        ("CartPole-v1", ValueError, r"Not a multi-agent env: observation space Box\(.*\(4,\)"),
-        (lambda: gym.make("CartPole-v1"), ValueError, "Not a multi-agent env"),
-        (
-            JointEnv(spaces.Box(-1, 1, (1, 3)), spaces.MultiDiscrete([[2]])),
-            ValueError,
-            "at least 2 agents, got 1",
-        ),
-        (
-            JointEnv(spaces.Discrete(4), spaces.MultiDiscrete([2, 2])),
-            ValueError,
-            "observation space Discrete",
-        ),
-        (
-            JointEnv(BOX2, spaces.Tuple([spaces.Discrete(2), spaces.Discrete(2)])),
-            ValueError,
-            "Not a multi-agent env: action space Tuple",
-        ),
-        (
-            JointEnv(BOX2, spaces.MultiDiscrete([2, 2, 2])),
-            ValueError,
-            "action space MultiDiscrete.*for 2 agents",
-        ),
-        (
-            TinyParallelEnv(observation_space=spaces.Discrete(4)),
-            ValueError,
-            "Unsupported observation space for a: Discrete",
-        ),
-        (
-            TinyParallelEnv(action_space=spaces.Tuple([spaces.Discrete(2), spaces.Discrete(3)])),
-            ValueError,
-            "Unsupported action space Tuple",
-        ),
-        (
-            TinyParallelEnv(action_space=spaces.Box(-np.inf, np.inf, shape=(2,))),
-            ValueError,
-            "Box action spaces need finite bounds",
-        ),
-        (simple_spread_v4.env(), TypeError, "AEC envs are not supported; pass the parallel version"),
-        (42, TypeError, "Unsupported env int"),
-    ],
-    ids=[
-        "cartpole-id",
-        "cartpole-callable",
-        "one-agent",
-        "discrete-obs",
-        "tuple-actions",
-        "actions-without-agent-axis",
-        "discrete-obs-parallel",
-        "tuple-actions-parallel",
-        "unbounded-box",
-        "aec",
-        "not-an-env",
-    ],
-)
-def test_unsupported_envs_are_named(env, error, match):
-    with pytest.raises(error, match=match):
-        RecurrentMADDPG("LstmPolicy", env, policy_kwargs=TINY_NET)
+@pytest.mark.parametrize("case", WARNINGS, ids=[f"{c.area}:{c.id}" for c in WARNINGS])
+def test_doubtful_input_warns(case: Case) -> None:
+    with pytest.warns(case.error, match=case.match):
+        case.run()
 
 
-def test_agents_changing_mid_episode_are_named():
-    model = RecurrentMADDPG("LstmPolicy", TinyParallelEnv(drop_agent_at=3), policy_kwargs=TINY_NET, **TINY)
-    with pytest.raises(RuntimeError, match=r"Agents changed during an episode: \['b'\] ended while"):
-        model.learn(20)
-
-
-def test_n_envs_needs_something_that_makes_envs():
-    with pytest.raises(ValueError, match="n_envs=2 needs an env id or a callable"):
-        RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), n_envs=2)
-
-
-@pytest.mark.parametrize(
-    ("policy", "net_kwargs", "kwargs", "match"),
-    [
-        ("CnnPolicy", {}, {}, r"Unknown policy 'CnnPolicy'; choose one of \['LstmPolicy', 'MlpPolicy'\]"),
-        ("MlpPolicy", {"recurrent_actor": True}, {}, "MlpPolicy has no recurrence"),
-        ("MlpPolicy", {"recurrent_critic": True}, {}, "MlpPolicy has no recurrence"),
-        (
-            "LstmPolicy",
-            {"recurrent_actor": False, "recurrent_critic": False},
-            {},
-            "LstmPolicy with recurrent_actor=False and recurrent_critic=False has no recurrence",
-        ),
-        ("LstmPolicy", {"lstm_hidden_size": 0}, {}, "lstm_hidden_size must be >= 1"),
-        ("LstmPolicy", {"net_arch": {"pi": [16], "qf": [16]}}, {}, "net_arch must be a list of layer widths"),
-        ("MlpPolicy", {"net_arch": [16, 0]}, {}, r"net_arch must be a list .* got \[16, 0\]"),
-        ("LstmPolicy", {"gumbel_temperature": 0.0}, {}, "gumbel_temperature must be > 0"),
-        ("LstmPolicy", {}, {"hidden_state": "last"}, "hidden_state must be 'stored' or 'zero'"),
-        ("LstmPolicy", {}, {"sequence_length": 0}, "sequence_length must be None"),
-        ("LstmPolicy", {}, {"burn_in": 4}, "burn_in=4 needs a sequence_length"),
-        ("LstmPolicy", {}, {"batch_size": 0}, "batch_size must be >= 1"),
-    ],
-)
-def test_contradictory_settings_are_named(policy, net_kwargs, kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        RecurrentMADDPG(policy, arrival(2), policy_kwargs={**TINY_NET, **net_kwargs}, **kwargs)
+def test_out_of_bounds_is_said_once_per_model():
+    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=0)
+    inside, outside = np.zeros((2, 3), np.float32), np.full((2, 3), 9.0, np.float32)
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        model.predict(inside)
+        assert not record
+        for _ in range(3):
+            action, _ = model.predict(outside)
+    assert len(record) == 1 and "agent_0 has 9 where [-1, 1] is declared" in str(record[0].message)
+    assert model.action_space.contains(action)  # a warning, not a refusal
 
 
 class NaNRewardParallelEnv(TinyParallelEnv):
@@ -203,14 +138,53 @@ def test_nan_observation_names_the_agent() -> None:
         model.learn(10)
 
 
-def test_vec_env_rejects_copy_arguments() -> None:
-    with pytest.raises(ValueError, match="already built with 2 envs"):
-        RecurrentMADDPG("MlpPolicy", arrival(2), n_envs=4, policy_kwargs=TINY_NET, **TINY)
+def optimiser_state(model) -> dict[str, th.Tensor]:
+    """Every tensor of the actors' and critics' Adam state, by optimiser, parameter and name."""
+    state = {}
+    for name in ("actor_optimizer", "critic_optimizer"):
+        for index, values in getattr(model.policy, name).state_dict()["state"].items():
+            state.update({f"{name}.{index}.{key}": value.clone() for key, value in values.items()})
+    return state
 
 
-def test_episodic_train_freq_needs_one_env() -> None:
+@pytest.mark.parametrize("learning_rate", [1e30, 1e10])
+@pytest.mark.parametrize("policy", ["MlpPolicy", "LstmPolicy"])
+def test_an_exploding_update_never_reaches_the_weights_or_a_checkpoint(tmp_path, policy, learning_rate):
     model = RecurrentMADDPG(
-        "MlpPolicy", arrival(2), policy_kwargs=TINY_NET, **{**TINY, "train_freq": (1, "episode")}
+        policy, arrival(2), learning_rate=learning_rate, policy_kwargs=TINY_NET, seed=0, **TINY
     )
-    with pytest.raises(ValueError, match="train_freq counted in episodes needs a single env"):
-        model.learn(20)
+    before = params_of(model)
+    checkpoint = CheckpointCallback(save_freq=1, save_path=str(tmp_path))
+    with pytest.raises(FloatingPointError, match=r"[Uu]pdate 0\b.*The update was undone"):
+        model.learn(200, callback=checkpoint)
+    assert_same_params(params_of(model), before)  # critic step of an MLP critic included
+    assert not optimiser_state(model)  # Adam's state is as before the first step: empty
+    saved = sorted(tmp_path.glob("*.zip"), key=lambda path: int(path.stem.split("_")[2]))
+    assert saved
+    assert_same_params(params_of(RecurrentMADDPG.load(saved[-1])), before)
+
+
+def test_a_failed_update_restores_the_state_of_the_update_before():
+    model = RecurrentMADDPG("LstmPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **TINY)
+    model.learn(40)
+    assert model._n_updates > 0
+    good_params, good_adam, updates = params_of(model), optimiser_state(model), model._n_updates
+    model.lr_schedule = lambda _: 1e30
+    with pytest.raises(FloatingPointError, match=rf"Update {updates} would have made the"):
+        model.learn(40, reset_num_timesteps=False)
+    assert model._n_updates == updates
+    assert_same_params(params_of(model), good_params)
+    adam = optimiser_state(model)
+    assert adam.keys() == good_adam.keys() and all(th.equal(adam[k], good_adam[k]) for k in adam)
+    model.lr_schedule = lambda _: 1e-3  # and training goes on from there
+    model.learn(40, reset_num_timesteps=False)
+    assert model._n_updates > updates
+
+
+def test_divergence_threshold_is_the_one_given():
+    assert DIVERGENCE_THRESHOLD == 1e6
+    model = RecurrentMADDPG(
+        "MlpPolicy", arrival(2), divergence_threshold=1e-3, policy_kwargs=TINY_NET, seed=0, **TINY
+    )
+    with pytest.raises(FloatingPointError, match=r"larger than divergence_threshold=0.001 in absolute value"):
+        model.learn(40)

@@ -174,7 +174,9 @@ def test_box_actions(variant):
 
 def test_maddpg_is_the_mlp_policy_only():
     learn_and_check(MADDPG("MlpPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **TINY), 100)
-    with pytest.raises(ValueError, match="Unknown policy 'LstmPolicy'"):
+    with pytest.raises(
+        ValueError, match="policy='LstmPolicy' is not allowed: policy must be one of \\['MlpPolicy'\\]"
+    ):
         MADDPG("LstmPolicy", arrival(2))
 
 

@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 
 
-def _fail(name: str, value: Any, allowed: str, error: type[Exception] = ValueError) -> None:
-    raise error(f"{name}={value!r} is not allowed: {name} must be {allowed}")
+def _fail(name: str, value: Any, allowed: str, error: type[Exception] = ValueError, shown: str = "") -> None:
+    """Raise ``name=value is not allowed: name must be allowed`` (``shown`` stands in for a long value)."""
+    raise error(f"{name}={shown or repr(value)} is not allowed: {name} must be {allowed}")
 
 
 def _is_number(value: Any) -> bool:
@@ -96,13 +97,13 @@ def train_freq(value: Any) -> Any:
 
 def layer_widths(name: str, value: Any, note: str) -> list[int] | None:
     """A list of layer widths, each an integer >= 1 (None passes through, for the caller's default)."""
+    allowed = f"a list of layer widths, integers >= 1 ({note})"
     if value is None:
         return None
-    ok = isinstance(value, (list, tuple)) and all(
-        isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in value
-    )
-    if not ok:
-        _fail(name, value, f"a list of layer widths, integers >= 1 ({note})")
+    if not isinstance(value, (list, tuple)):
+        _fail(name, value, allowed, TypeError)
+    if not all(isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in value):
+        _fail(name, value, allowed)
     return [int(w) for w in value]
 
 
@@ -132,18 +133,21 @@ def array(name: str, value: Any, shape: tuple[int, ...], what: str, *, flags: bo
     except TypeError:
         _fail(name, value, allowed, TypeError)
     if result.shape != shape:
-        _fail(name, f"<array of shape {result.shape}>", allowed)
+        _fail(name, value, allowed, shown=f"<array of shape {result.shape}>")
     if flags and not np.isin(result, (0, 1)).all():
         _fail(name, value, allowed)
     if not flags and not np.isfinite(result).all():
-        _fail(name, "<array holding NaN or inf>", allowed)
+        _fail(name, value, allowed, shown="<array holding NaN or inf>")
     return result.astype(bool) if flags else result
 
 
 def choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
     """One of a fixed set of values."""
-    if not any(value == c and type(value) is type(c) for c in choices):
-        _fail(name, value, "one of " + ", ".join(repr(c) for c in choices))
+    allowed = "one of " + ", ".join(repr(c) for c in choices)
+    if not any(type(value) is type(c) for c in choices):
+        _fail(name, value, allowed, TypeError)
+    if value not in choices:
+        _fail(name, value, allowed)
     return value
 
 
