@@ -110,7 +110,9 @@ def test_dict_observations_give_dict_actions():
 
 def test_wrong_observation_shape_is_named():
     model = box_model()
-    with pytest.raises(ValueError, match="Observation has 4 values per env, expected 6"):
+    with pytest.raises(
+        ValueError, match=r"observation has shape \(1, 2, 2\) for observation: expected \(2, 3\)"
+    ):
         model.predict(np.zeros((1, 2, 2), dtype=np.float32))
 
 

@@ -136,7 +136,7 @@ def test_diverging_and_crashing_trials_do_not_stop_the_study(
         study, out = run_tune("--storage", storage, "--study-name", "faults", "--n-trials", "3")
     pruned, failed, complete = study.trials
     assert pruned.state == TrialState.PRUNED
-    assert pruned.user_attrs["fail_reason"].startswith("diverged: Non-finite critic loss")
+    assert pruned.user_attrs["fail_reason"].startswith("diverged: Update 0 would have made the")
     assert failed.state == TrialState.FAIL
     assert failed.user_attrs["fail_reason"] == "RuntimeError: simulated crash"
     assert complete.state == TrialState.COMPLETE and study.best_trial.number == 2
