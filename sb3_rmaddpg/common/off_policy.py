@@ -347,16 +347,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         if state is None:
             actor_state = self.policy.initial_state(n_envs).actor
         else:
-            what = f"(h, c) as the previous call returned, each (n_agents, n_envs, {size}) for this model"
-            if not isinstance(state, (tuple, list)) or len(state) != 2:
-                raise TypeError(f"state must be a pair (h, c): {what}; got {type(state).__name__}")
-            shape = (joint.n_agents, n_envs, size)
-            actor_state = tuple(
-                th.as_tensor(
-                    validation.array(f"state[{i}]", s, shape, what), dtype=th.float32, device=self.device
-                )
-                for i, s in enumerate(state)
-            )
+            pair = validation.state_pair("state", state, (joint.n_agents, n_envs, size))
+            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in pair)
         if episode_start is not None:
             flags = [episode_start] if np.ndim(episode_start) == 0 else episode_start
             starts = validation.array("episode_start", flags, (n_envs,), "one flag per env", flags=True)

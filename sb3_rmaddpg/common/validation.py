@@ -141,6 +141,15 @@ def array(name: str, value: Any, shape: tuple[int, ...], what: str, *, flags: bo
     return result.astype(bool) if flags else result
 
 
+def state_pair(name: str, value: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """A recurrent state ``(h, c)``, each an array of ``shape`` ``(n_agents, n_envs, hidden)``."""
+    what = f"(h, c) as the previous call returned, each (n_agents, n_envs, {shape[-1]}) for this model"
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise TypeError(f"{name} must be a pair (h, c): {what}; got {type(value).__name__}")
+    h, c = (array(f"{name}[{i}]", part, shape, what) for i, part in enumerate(value))
+    return h, c
+
+
 def choice(name: str, value: Any, choices: Sequence[Any]) -> Any:
     """One of a fixed set of values."""
     allowed = "one of " + ", ".join(repr(c) for c in choices)
