@@ -64,8 +64,9 @@ def main() -> None:
             "raw": times,
         }
         print(
-            f"{policy}: {medians['guard'] * 1e3:.1f} ms per update with the guard, {medians['no_guard'] * 1e3:.1f} "
-            f"ms without (median ratio {statistics.median(ratios):.3f}; {n_weights} weights)"
+            f"{policy}: {medians['guard'] * 1e3:.1f} ms per update with the guard, "
+            f"{medians['no_guard'] * 1e3:.1f} ms without (median ratio {statistics.median(ratios):.3f}; "
+            f"{n_weights} weights)"
         )
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(results, indent=1) + "\n")
