@@ -86,6 +86,9 @@ class JointSpaces:
         self._low = np.concatenate([np.ravel(s.low) for s in self.observation_spaces]).astype(np.float64)
         self._high = np.concatenate([np.ravel(s.high) for s in self.observation_spaces]).astype(np.float64)
         self._bounded = bool(np.isfinite(self._low).any() or np.isfinite(self._high).any())
+        # float32 rounding of a value on a bound is not "outside"
+        scale = np.maximum(*(np.abs(np.nan_to_num(b, posinf=0, neginf=0)) for b in (self._low, self._high)))
+        self._tolerance = 1e-5 * (1.0 + scale)
         self._warned_bounds = False
 
     @property
@@ -113,8 +116,7 @@ class JointSpaces:
         """
         if self._warned_bounds or not self._bounded:
             return
-        tolerance = 1e-5 * (1.0 + np.abs(np.nan_to_num(self._low, posinf=0, neginf=0)))
-        outside = (flat_obs < self._low - tolerance) | (flat_obs > self._high + tolerance)
+        outside = (flat_obs < self._low - self._tolerance) | (flat_obs > self._high + self._tolerance)
         if not outside.any():
             return
         self._warned_bounds = True
