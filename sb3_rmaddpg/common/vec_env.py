@@ -164,12 +164,6 @@ class JointSpaces:
         self.warn_out_of_bounds(flat)
         return flat, is_batched
 
-    def is_batched(self, obs: np.ndarray | dict[str, np.ndarray]) -> bool:
-        """Whether ``obs`` has a leading env axis (as from a VecEnv) or is a single env's observation."""
-        if self.layout == "dict":
-            return np.ndim(obs[self.agents[0]]) > len(self.observation_spaces[0].shape)
-        return np.ndim(obs) > len(self.observation_space.shape)
-
     def batch(self, obs: np.ndarray | dict[str, np.ndarray]) -> np.ndarray | dict[str, np.ndarray]:
         """One env's observation with a leading env axis of 1, as a VecEnv would give it."""
         if self.layout == "dict":
