@@ -62,7 +62,7 @@ class UpdateGuard:
             optimizer.state = defaultdict(dict, state)
 
     def diverged(self) -> dict[str, tuple[list[int], float]]:
-        """Weights past the threshold: name -> (indices along the leading member axis, largest |value|)."""
+        """Weights past the threshold: name -> (indices along the leading member axis, largest magnitude)."""
         tensors = self.module.state_dict()
         largest = th.stack([t.detach().abs().max() for t in tensors.values() if t.numel()])
         if bool((largest <= self.threshold).all()):  # one sync in the usual case; NaN fails the test
