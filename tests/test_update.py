@@ -88,3 +88,91 @@ def test_shared_critic_tells_agents_apart() -> None:
     q, _ = model.policy.q_values(obs, actions, state)
     assert q.shape == (2, 3, 5)
     assert not th.allclose(q[0], q[1]), "identical inputs must still give per-agent values"
+
+
+def accumulating_critic(net, scale: float = 0.5) -> None:
+    """Hand-set recurrent critics whose value sums (weighted per column) every action seen so far.
+
+    The first layer passes the action columns on, the LSTM's gates are held open (input, forget and
+    output near 1), so its cell adds ``tanh(scale * a_t)`` per step, and the head weighs column ``j`` by
+    ``j + 1``: the value at step t moves with every action of the history it was unrolled over.
+    """
+    n_obs_act = net.body[0].weight.shape[1]
+    hidden = net.lstm.hidden_size
+    with th.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        n_act = 4  # CountingEnv's two agents, one-hot over 2 actions each, after the 4 observation columns
+        for j in range(n_act):
+            net.body[0].weight[:, n_obs_act - n_act + j, j] = 1.0
+            net.lstm.input_proj.weight[:, j, 2 * hidden + j] = scale
+            net.head.weight[:, j, 0] = j + 1.0
+        for gate in (0, 1, 3):  # input, forget, output
+            net.lstm.input_proj.bias[:, :, gate * hidden : (gate + 1) * hidden] = 10.0
+
+
+@pytest.mark.parametrize("variant", ["lstm", "critic_only", "burn_in"])
+def test_recurrent_critic_history_is_the_replayed_one(variant, monkeypatch):
+    """The TD target and the policy-loss value at step t come from the *replayed* history: they move when a
+    replayed action before t changes, and not when a target or current action before t changes."""
+    policy_name, net_kwargs, kwargs = VARIANTS[variant]
+    model = RecurrentMADDPG(
+        policy_name,
+        CountingEnv(horizon=8),
+        policy_kwargs={**TINY_NET, **net_kwargs},
+        seed=0,
+        **{**TINY, "learning_starts": 1_000},
+        **kwargs,
+    )
+    model.learn(64)
+    policy, k, t = model.policy, model.replay_buffer.burn_in, 2
+    np.random.seed(0)
+    data = model.replay_buffer.sample(16)
+    only_t = th.zeros_like(data.mask)
+    only_t[:, k + t] = 1.0
+    data = data._replace(mask=data.mask * only_t)  # the losses read step t alone
+    assert data.mask.sum() > 0
+    own_columns = policy.own_action_mask[0].bool()  # agent 0's slot of the joint action
+    replayed_flipped = data.actions.clone()
+    replayed_flipped[:, : k + t, own_columns] = 1.0 - replayed_flipped[:, : k + t, own_columns]
+    original_soft_actions = policy.soft_actions
+
+    def soft_actions_flipped_before_t(logits):
+        actions = original_soft_actions(logits).clone()
+        past = k + t + 1 if actions.shape[1] == data.actions.shape[1] + 1 else t  # target: a'_{t+1} is new
+        actions[:, :past] = 1.0 - actions[:, :past]
+        return actions
+
+    def losses(batch, flip_soft: bool, online_constant: bool) -> tuple[np.ndarray, np.ndarray]:
+        policy.load_state_dict(start)
+        if online_constant:  # the critic loss then reads the target alone
+            with th.no_grad():
+                policy.critic.head.weight.zero_()
+                policy.critic.head.bias.fill_(100.0)
+        monkeypatch.setattr(
+            policy, "soft_actions", soft_actions_flipped_before_t if flip_soft else original_soft_actions
+        )
+        th.manual_seed(0)
+        return model._update(batch)
+
+    accumulating_critic(policy.critic)
+    accumulating_critic(policy.critic_target)
+    for group in policy.critic_optimizer.param_groups:
+        group["lr"] = 0.0  # the policy loss then sees the hand-set critic
+    start = {key: value.clone() for key, value in policy.state_dict().items()}
+
+    target = losses(data, flip_soft=False, online_constant=True)[0]
+    target_replayed = losses(data._replace(actions=replayed_flipped), flip_soft=False, online_constant=True)[
+        0
+    ]
+    target_soft = losses(data, flip_soft=True, online_constant=True)[0]
+    assert abs(target_replayed[0] - target[0]) > 1e-3, "the target must follow the replayed history"
+    assert target_soft[0] == pytest.approx(target[0], rel=1e-6), "past target actions must not enter"
+
+    value = losses(data, flip_soft=False, online_constant=False)[1]
+    value_replayed = losses(data._replace(actions=replayed_flipped), flip_soft=False, online_constant=False)[
+        1
+    ]
+    value_soft = losses(data, flip_soft=True, online_constant=False)[1]
+    assert abs(value_replayed[0] - value[0]) > 1e-3, "the policy loss must follow agent 0's replayed history"
+    assert value_soft[0] == pytest.approx(value[0], rel=1e-6), "agent 0's past current actions must not enter"

@@ -40,20 +40,24 @@ class GroupLSTM(nn.Module):
             th.empty(n_members, hidden_size, 4 * hidden_size).uniform_(-bound, bound)
         )
 
-    def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
-        """Unroll over time. ``x``: ``(members, batch, time, in)``; state: ``(members, batch, hidden)``."""
+    def forward(self, x: th.Tensor, state: LSTMState) -> LSTMState:
+        """Unroll over time. ``x``: ``(members, batch, time, in)``; state: ``(members, batch, hidden)``.
+
+        :return: ``(h, c)`` after every step, each ``(members, batch, time, hidden)``; ``h`` is the output.
+        """
         members, batch, steps, _ = x.shape
         gates_x = self.input_proj(x.reshape(members, batch * steps, -1)).reshape(members, batch, steps, -1)
         h, c = state
         weight_hh = self.weight_hh.expand(members, -1, -1)
-        outputs = []
+        hs, cs = [], []
         # unbind, not gates_x[:, :, t]: a slice's backward allocates the whole tensor at every step
         for gates_t in gates_x.unbind(dim=2):
             i, f, g, o = th.baddbmm(gates_t, h, weight_hh).chunk(4, dim=-1)
             c = th.sigmoid(f) * c + th.sigmoid(i) * th.tanh(g)
             h = th.sigmoid(o) * th.tanh(c)
-            outputs.append(h)
-        return th.stack(outputs, dim=2), (h, c)
+            hs.append(h)
+            cs.append(c)
+        return th.stack(hs, dim=2), th.stack(cs, dim=2)
 
 
 class GroupNet(nn.Module):
@@ -90,14 +94,23 @@ class GroupNet(nn.Module):
         """Width of the recurrent state (0 when the net has no LSTM)."""
         return self.lstm.hidden_size if self.lstm is not None else 0
 
-    def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
-        """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the final state."""
+    def unroll(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
+        """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the state after every
+        step, each ``(members, batch, time, hidden)`` (zero-width when the net has no LSTM)."""
         members, batch, steps, _ = x.shape
         features = self.body(x.reshape(members, batch * steps, -1))
-        if self.lstm is not None:
-            features, state = self.lstm(features.reshape(members, batch, steps, -1), state)
-            features = features.reshape(members, batch * steps, -1)
-        return self.head(features).reshape(members, batch, steps, -1), state
+        if self.lstm is None:
+            empty = features.new_zeros(members, batch, steps, 0)
+            states: LSTMState = (empty, empty)
+        else:
+            states = self.lstm(features.reshape(members, batch, steps, -1), state)
+            features = states[0].reshape(members, batch * steps, -1)
+        return self.head(features).reshape(members, batch, steps, -1), states
+
+    def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
+        """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the final state."""
+        out, (h, c) = self.unroll(x, state)
+        return out, (h[:, :, -1], c[:, :, -1])
 
 
 def clip_grad_norm_per_member(module: nn.Module, max_norm: float) -> None:

@@ -227,6 +227,14 @@ class RMADDPGPolicy(BasePolicy):
         """Differentiable critic encodings of every agent's action, side by side."""
         return self._agent_order([codec.soft_sample(lg) for codec, lg in zip(self.codecs, logits)])
 
+    def _critic_input(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """Every critic's input ``(n_agents, batch, time, width)``: observations, actions, agent id."""
+        n_agents = self.joint.n_agents
+        if actions.dim() == 3:
+            actions = actions.expand(n_agents, *actions.shape)
+        ids = self.agent_ids.view(n_agents, 1, 1, -1).expand(-1, *obs.shape[:2], -1)
+        return th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
+
     def q_values(
         self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
     ) -> tuple[th.Tensor, LSTMState]:
@@ -235,13 +243,49 @@ class RMADDPGPolicy(BasePolicy):
 
         :return: Q-values ``(n_agents, batch, time)`` and the final state.
         """
-        n_agents = self.joint.n_agents
-        if actions.dim() == 3:
-            actions = actions.expand(n_agents, *actions.shape)
-        ids = self.agent_ids.view(n_agents, 1, 1, -1).expand(-1, *obs.shape[:2], -1)
-        x = th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
-        q, state = (self.critic_target if target else self.critic)(x, state)
+        q, state = (self.critic_target if target else self.critic)(self._critic_input(obs, actions), state)
         return q.squeeze(-1), state
+
+    def critic_unroll(
+        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
+    ) -> tuple[th.Tensor, LSTMState]:
+        """:meth:`q_values` over a replayed history, keeping the state after every step.
+
+        :return: Q-values ``(n_agents, batch, time)`` and each critic's state after each step, shaped
+            ``(n_agents, batch, time, hidden)``.
+        """
+        critic = self.critic_target if target else self.critic
+        q, states = critic.unroll(self._critic_input(obs, actions), state)
+        return q.squeeze(-1), states
+
+    def critic_history(
+        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
+    ) -> LSTMState:
+        """Each critic's state after every replayed step (:meth:`critic_unroll`); free without recurrence."""
+        if not self.recurrent_critic:
+            empty = obs.new_zeros(self.joint.n_agents, *obs.shape[:2], 0)
+            return empty, empty
+        return self.critic_unroll(obs, actions, state, target)[1]
+
+    def q_step(
+        self, obs: th.Tensor, actions: th.Tensor, states: LSTMState, target: bool = False
+    ) -> th.Tensor:
+        """Every critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from ``states[..., t, :]``.
+
+        All steps go at once, time folded into the batch: ``obs`` ``(batch, time, obs_dim)``, ``actions`` as
+        in :meth:`q_values`, ``states`` ``(n_agents, batch, time, hidden)``. So only the last action of a
+        history is new and the history itself is the one replayed.
+
+        :return: Q-values ``(n_agents, batch, time)``.
+        """
+        batch, steps = obs.shape[:2]
+
+        def fold(x: th.Tensor) -> th.Tensor:
+            return x.reshape(*x.shape[:-3], batch * steps, 1, x.shape[-1])
+
+        h, c = (s.reshape(s.shape[0], batch * steps, -1) for s in states)
+        q, _ = self.q_values(fold(obs), fold(actions), (h, c), target)
+        return q.view(-1, batch, steps)
 
     def replace_own_actions(self, buffer_actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
         """Critic ``i``'s action input: agent ``i``'s slot from ``own_actions``, the others from the buffer.

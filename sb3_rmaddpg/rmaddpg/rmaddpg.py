@@ -4,11 +4,13 @@ One ``train()`` holds the whole MADDPG update for every agent at once; the four 
 paper are policy flags (see :mod:`sb3_rmaddpg.rmaddpg.policies`). Sequences are unrolled from the
 state the buffer gives (stored, or zero), the first ``burn_in`` steps without gradient.
 
-Targets: the target critic's history is built from the same action source as its current input.
-The target actors and target critic are unrolled over ``o_0, o_1, ..., o_T`` (the first observation
-followed by the next observations) with the target actors' Gumbel-softmax actions, and step ``t``'s
-target uses the output at ``t + 1``. Likewise, critic ``i``'s value in agent ``i``'s policy loss is
-unrolled with agent ``i``'s current soft actions at every step and the others' replayed actions.
+Critic histories are the replayed ones: every critic is unrolled over the replayed observations and
+actions (the critic loss's own unroll), and only the action of the step being valued is new. Step ``t``'s
+TD target is the target critic's value of ``(o_{t+1}, a'_{t+1})``, one LSTM step from the target critic's
+state after the real step ``t`` (the target actors are unrolled over ``o_0, ..., o_T``). In agent ``i``'s
+policy loss, the value at step ``t`` is one LSTM step from the online critic's (detached) state after the
+real step ``t - 1``, with agent ``i``'s current soft action and the others' replayed actions. Those extra
+steps run for all ``t`` at once, time folded into the batch.
 """
 
 from typing import Any, ClassVar, TypeVar
@@ -155,19 +157,27 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             return (values * mask).sum(dim=(1, 2)) / n_valid
 
         with th.no_grad():
+            # The target actors see the real observations o_0, ..., o_T; a'_{t+1} is their action at o_{t+1}.
             target_obs = th.cat([obs[:, :1], data.next_observations], dim=1)
             target_logits, _ = policy.actor_logits(target_obs, data.states.actor, target=True)
-            target_actions = policy.soft_actions(target_logits)
-            next_q, _ = policy.q_values(target_obs, target_actions, data.states.critic, target=True)
+            next_actions = policy.soft_actions(target_logits)[:, 1:]
+            # The target critic's history is the replayed one; only the step to o_{t+1} takes a'_{t+1}.
+            after = policy.critic_history(obs, actions, data.states.critic, target=True)
+            next_q = policy.q_step(
+                data.next_observations[:, k:],
+                next_actions[:, k:],
+                (after[0][:, :, k:], after[1][:, :, k:]),
+                True,
+            )
             rewards, not_done = data.rewards[:, k:].permute(2, 0, 1), 1.0 - data.dones[:, k:]
-            target_q = rewards + self.gamma * not_done * next_q[:, :, 1:][:, :, k:]
+            target_q = rewards + self.gamma * not_done * next_q
             actor_state, critic_state = data.states
             if k:  # burn-in: warm the online networks' states on the first k steps
                 _, actor_state = policy.actor_logits(obs[:, :k], actor_state)
                 _, critic_state = policy.q_values(obs[:, :k], actions[:, :k], critic_state)
         obs, actions = obs[:, k:], actions[:, k:]
 
-        q, _ = policy.q_values(obs, actions, critic_state)
+        q, after = policy.critic_unroll(obs, actions, critic_state)
         critic_loss = masked_mean((q - target_q) ** 2)
         self._check_finite(critic_loss, "critic")
         policy.critic_optimizer.zero_grad()
@@ -175,10 +185,15 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         clip_grad_norm_per_member(policy.critic, self.max_grad_norm)
         policy.critic_optimizer.step()
 
+        # Agent i's value at step t: one step from the critic's state after the real step t - 1 (as its
+        # critic loss saw it), with agent i's current soft action and the others' replayed actions.
+        before = tuple(
+            th.cat([s0.unsqueeze(2), s[:, :, :-1]], dim=2).detach() for s0, s in zip(critic_state, after)
+        )
         logits, _ = policy.actor_logits(obs, actor_state)
         own_actions = policy.replace_own_actions(actions, policy.soft_actions(logits))
         policy.critic.requires_grad_(False)  # the policy loss only moves the actors
-        q_pi, _ = policy.q_values(obs, own_actions, critic_state)
+        q_pi = policy.q_step(obs, own_actions, before)
         policy.critic.requires_grad_(True)
         logit_penalty = th.cat([(lg**2).mean(dim=-1) for lg in logits])[policy.agent_perm]
         actor_loss = masked_mean(-q_pi + self.actor_regularization * logit_penalty)
