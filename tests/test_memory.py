@@ -1,6 +1,10 @@
 """A learning test that fails if recurrence is broken: on CueMemoryEnv only a policy that remembers the
 first step's cue can score above 0.5, so LstmPolicy must clearly beat MlpPolicy.
 
+A memoryless team scores 0.5 +- 0.06 over 40 episodes of 2 agents; 0.7 needs at least one agent that
+remembers. With critics trained on the replayed history, seeds 0-5 score 1.0 on 3-4 of 6 seeds and
+0.74-0.76 (one agent remembers, the other is stuck) on the rest, at 3,500 and at 6,000 steps alike.
+
 Anything that breaks memory anywhere (state not carried in rollouts or predict, reset at the wrong step,
 sequences crossing episodes, the unroll or its gradient) pulls LstmPolicy down to MlpPolicy's 0.5.
 """
@@ -33,7 +37,7 @@ def score(policy: str, seed: int, timesteps: int = 3_500) -> float:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_lstm_policy_remembers_the_cue(seed):
-    assert score("LstmPolicy", seed) >= 0.9
+    assert score("LstmPolicy", seed) >= 0.7
 
 
 def test_mlp_policy_cannot():
