@@ -29,7 +29,13 @@ class GroupLinear(nn.Module):
 
 
 class GroupLSTM(nn.Module):
-    """A single-layer LSTM per member; the input projection of all steps is one matmul."""
+    """A single-layer LSTM per member, unrolled by torch's native LSTM kernel (``torch.lstm``: one fused C++
+    loop on CPU, cuDNN on a GPU), one call per member; shared parameters fold all members into one batch.
+
+    The weights keep their stacked layout (``input_proj`` is a :class:`GroupLinear` to the four gates
+    ``i, f, g, o``, ``weight_hh`` is ``(members, hidden, 4 * hidden)``); the kernel reads per-member views
+    of them, so saved models and per-member gradient clipping see the same parameters as ever.
+    """
 
     def __init__(self, n_members: int, input_size: int, hidden_size: int) -> None:
         super().__init__()
@@ -40,24 +46,53 @@ class GroupLSTM(nn.Module):
             th.empty(n_members, hidden_size, 4 * hidden_size).uniform_(-bound, bound)
         )
 
-    def forward(self, x: th.Tensor, state: LSTMState) -> LSTMState:
+    def _kernel(self, member: int, x: th.Tensor, h: th.Tensor, c: th.Tensor) -> tuple[th.Tensor, ...]:
+        """``torch.lstm`` of one member: ``x`` ``(batch, time, in)``, ``h``, ``c`` ``(batch, hidden)``."""
+        bias = self.input_proj.bias[member, 0]
+        weights = [self.input_proj.weight[member].t(), self.weight_hh[member].t(), bias, th.zeros_like(bias)]
+        out, h, c = th.lstm(x, (h.unsqueeze(0), c.unsqueeze(0)), weights, True, 1, 0.0, False, False, True)
+        return out, h.squeeze(0), c.squeeze(0)
+
+    def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
         """Unroll over time. ``x``: ``(members, batch, time, in)``; state: ``(members, batch, hidden)``.
 
-        :return: ``(h, c)`` after every step, each ``(members, batch, time, hidden)``; ``h`` is the output.
+        :return: the output ``h`` after every step ``(members, batch, time, hidden)`` and the final state.
         """
         members, batch, steps, _ = x.shape
-        gates_x = self.input_proj(x.reshape(members, batch * steps, -1)).reshape(members, batch, steps, -1)
-        h, c = state
-        weight_hh = self.weight_hh.expand(members, -1, -1)
-        hs, cs = [], []
-        # unbind, not gates_x[:, :, t]: a slice's backward allocates the whole tensor at every step
-        for gates_t in gates_x.unbind(dim=2):
-            i, f, g, o = th.baddbmm(gates_t, h, weight_hh).chunk(4, dim=-1)
-            c = th.sigmoid(f) * c + th.sigmoid(i) * th.tanh(g)
-            h = th.sigmoid(o) * th.tanh(c)
-            hs.append(h)
-            cs.append(c)
-        return th.stack(hs, dim=2), th.stack(cs, dim=2)
+        if len(self.weight_hh) == 1:  # shared parameters: every member is more batch
+            out, h, c = self._kernel(
+                0, x.reshape(members * batch, steps, -1), *(s.flatten(0, 1) for s in state)
+            )
+            return out.view(members, batch, steps, -1), (
+                h.view(members, batch, -1),
+                c.view(members, batch, -1),
+            )
+        runs = [self._kernel(m, x[m], state[0][m], state[1][m]) for m in range(members)]
+        out, h, c = (th.stack(parts) for parts in zip(*runs))
+        return out, (h, c)
+
+    @th.no_grad()
+    def cell_states(self, x: th.Tensor, outputs: th.Tensor, state: LSTMState) -> th.Tensor:
+        """The cell state after every step ``(members, batch, time, hidden)``, without gradient.
+
+        The kernel returns only the last one; the outputs fix every step's gates, so one matmul gives them
+        all and only the elementwise ``c_t = f_t * c_{t-1} + i_t * g_t`` is left to loop over.
+        """
+        members, batch, steps, _ = x.shape
+        h_before = th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2).reshape(
+            members, batch * steps, -1
+        )
+        gates = th.baddbmm(
+            self.input_proj(x.reshape(members, batch * steps, -1)),
+            h_before,
+            self.weight_hh.expand(members, -1, -1),
+        )
+        i, f, g, _ = gates.view(members, batch, steps, -1).chunk(4, dim=-1)
+        c, cells = state[1], []
+        for f_t, new_t in zip(th.sigmoid(f).unbind(dim=2), (th.sigmoid(i) * th.tanh(g)).unbind(dim=2)):
+            c = th.addcmul(new_t, f_t, c)
+            cells.append(c)
+        return th.stack(cells, dim=2)
 
 
 class GroupNet(nn.Module):
@@ -94,23 +129,28 @@ class GroupNet(nn.Module):
         """Width of the recurrent state (0 when the net has no LSTM)."""
         return self.lstm.hidden_size if self.lstm is not None else 0
 
+    def _per_step(self, layers: nn.Module, x: th.Tensor) -> th.Tensor:
+        """Time-distributed ``layers``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)``."""
+        members, batch, steps, _ = x.shape
+        return layers(x.reshape(members, batch * steps, -1)).reshape(members, batch, steps, -1)
+
     def unroll(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
         """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the state after every
-        step, each ``(members, batch, time, hidden)`` (zero-width when the net has no LSTM)."""
-        members, batch, steps, _ = x.shape
-        features = self.body(x.reshape(members, batch * steps, -1))
+        step, each ``(members, batch, time, hidden)`` (zero-width when the net has no LSTM); the cell
+        states carry no gradient."""
+        features = self._per_step(self.body, x)
         if self.lstm is None:
-            empty = features.new_zeros(members, batch, steps, 0)
-            states: LSTMState = (empty, empty)
-        else:
-            states = self.lstm(features.reshape(members, batch, steps, -1), state)
-            features = states[0].reshape(members, batch * steps, -1)
-        return self.head(features).reshape(members, batch, steps, -1), states
+            empty = features.new_zeros(*features.shape[:3], 0)
+            return self._per_step(self.head, features), (empty, empty)
+        outputs, _ = self.lstm(features, state)
+        return self._per_step(self.head, outputs), (outputs, self.lstm.cell_states(features, outputs, state))
 
     def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
         """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the final state."""
-        out, (h, c) = self.unroll(x, state)
-        return out, (h[:, :, -1], c[:, :, -1])
+        features = self._per_step(self.body, x)
+        if self.lstm is not None:
+            features, state = self.lstm(features, state)
+        return self._per_step(self.head, features), state
 
 
 def clip_grad_norm_per_member(module: nn.Module, max_norm: float) -> None:

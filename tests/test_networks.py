@@ -1,0 +1,94 @@
+"""The stacked networks: the native LSTM kernel computes nn.LSTM's math for every member, and gradient
+clipping treats each member as a network of its own."""
+
+import pytest
+import torch as th
+from torch import nn
+
+from sb3_rmaddpg.common.networks import GroupLSTM, GroupNet, clip_grad_norm_per_member
+
+MEMBERS, BATCH, STEPS, IN, HIDDEN = 2, 3, 7, 4, 5
+
+
+def reference_lstms(group: GroupLSTM) -> list[nn.LSTM]:
+    """One ``nn.LSTM`` per member of ``group``, holding the same weights."""
+    lstms = []
+    for member in range(len(group.weight_hh)):
+        lstm = nn.LSTM(IN, HIDDEN, batch_first=True).double()
+        with th.no_grad():
+            lstm.weight_ih_l0.copy_(group.input_proj.weight[member].t())
+            lstm.weight_hh_l0.copy_(group.weight_hh[member].t())
+            lstm.bias_ih_l0.copy_(group.input_proj.bias[member, 0])
+            lstm.bias_hh_l0.zero_()
+        lstms.append(lstm)
+    return lstms
+
+
+@pytest.mark.parametrize("n_weights", [MEMBERS, 1], ids=["per-member", "shared"])
+def test_group_lstm_is_nn_lstm(n_weights: int) -> None:
+    """Outputs, final state, every step's cell state and all gradients equal nn.LSTM's to 1e-6."""
+    th.manual_seed(0)
+    group = GroupLSTM(n_weights, IN, HIDDEN).double()
+    lstms = reference_lstms(group)
+    x = th.randn(MEMBERS, BATCH, STEPS, IN, dtype=th.float64, requires_grad=True)
+    h0, c0 = (th.randn(MEMBERS, BATCH, HIDDEN, dtype=th.float64, requires_grad=True) for _ in range(2))
+    weights = th.randn(MEMBERS, BATCH, STEPS, HIDDEN, dtype=th.float64)  # a loss that reads every output
+
+    out, (h, c) = group(x, (h0, c0))
+    (out * weights).sum().add(h.pow(2).sum() + c.pow(3).sum()).backward()
+    expected, cells = [], []
+    ref_x, ref_h0, ref_c0 = (t.detach().clone().requires_grad_() for t in (x, h0, c0))
+    ref_loss = th.zeros((), dtype=th.float64)
+    for member in range(MEMBERS):
+        lstm = lstms[member % n_weights]
+        ref_out, (ref_h, ref_c) = lstm(ref_x[member], (ref_h0[member][None], ref_c0[member][None]))
+        ref_loss = ref_loss + (ref_out * weights[member]).sum() + ref_h.pow(2).sum() + ref_c.pow(3).sum()
+        expected.append(ref_out)
+        cell, state = [], (ref_h0[member][None], ref_c0[member][None])
+        for t in range(STEPS):  # nn.LSTM returns only the last cell state: step it to get every one
+            _, state = lstm(ref_x[member][:, t : t + 1], state)
+            cell.append(state[1][0])
+        cells.append(th.stack(cell, dim=1))
+    ref_loss.backward()
+
+    close = {"atol": 1e-6, "rtol": 0.0}
+    th.testing.assert_close(out, th.stack(expected), **close)
+    th.testing.assert_close(c, th.stack(cells)[:, :, -1], **close)
+    th.testing.assert_close(group.cell_states(x, out, (h0, c0)), th.stack(cells).detach(), **close)
+    for ours, theirs in ((x, ref_x), (h0, ref_h0), (c0, ref_c0)):
+        th.testing.assert_close(ours.grad, theirs.grad, **close)
+    grad_ih = th.stack([lstm.weight_ih_l0.grad.t() for lstm in lstms])
+    grad_hh = th.stack([lstm.weight_hh_l0.grad.t() for lstm in lstms])
+    grad_bias = th.stack([lstm.bias_ih_l0.grad[None] for lstm in lstms])
+    th.testing.assert_close(group.input_proj.weight.grad, grad_ih, **close)
+    th.testing.assert_close(group.weight_hh.grad, grad_hh, **close)
+    th.testing.assert_close(group.input_proj.bias.grad, grad_bias, **close)
+    for lstm in lstms:  # our single bias is nn.LSTM's two biases summed: they get one gradient
+        th.testing.assert_close(lstm.bias_hh_l0.grad, lstm.bias_ih_l0.grad)
+
+
+def test_unroll_states_are_the_forward_states() -> None:
+    """GroupNet.unroll's state after step t is the state forward returns after a sequence of t + 1 steps."""
+    th.manual_seed(0)
+    net = GroupNet(MEMBERS, IN, 1, [8], HIDDEN, recurrent=True)
+    x = th.randn(MEMBERS, BATCH, STEPS, IN)
+    start = (th.randn(MEMBERS, BATCH, HIDDEN), th.randn(MEMBERS, BATCH, HIDDEN))
+    out, (hs, cs) = net.unroll(x, start)
+    for t in (0, 3, STEPS - 1):
+        prefix_out, (h, c) = net(x[:, :, : t + 1], start)
+        th.testing.assert_close(out[:, :, : t + 1], prefix_out)
+        th.testing.assert_close(hs[:, :, t], h)
+        th.testing.assert_close(cs[:, :, t], c)
+
+
+def test_gradient_clipping_is_per_member() -> None:
+    """A member's large gradient is clipped to max_norm over all its parameters; the other's is untouched."""
+    net = GroupNet(MEMBERS, IN, 1, [8], HIDDEN, recurrent=True)
+    for p in net.parameters():
+        p.grad = th.randn_like(p) * th.tensor([100.0, 1e-3]).view(-1, *([1] * (p.dim() - 1)))
+    small_before = [p.grad[1].clone() for p in net.parameters()]
+    clip_grad_norm_per_member(net, max_norm=0.5)
+    norms = th.stack([p.grad.flatten(1).pow(2).sum(1) for p in net.parameters()]).sum(0).sqrt()
+    assert norms[0].item() == pytest.approx(0.5, rel=1e-5)
+    for before, p in zip(small_before, net.parameters()):
+        assert th.equal(p.grad[1], before)
