@@ -62,7 +62,14 @@ setup(
     long_description=long_description,
     long_description_content_type="text/markdown",
     packages=find_packages(include=["sb3_rmaddpg", "sb3_rmaddpg.*"]),
-    package_data={"sb3_rmaddpg": ["py.typed", "version.txt"]},
+    package_data={"sb3_rmaddpg": ["py.typed", "version.txt"], "sb3_rmaddpg.zoo": ["hyperparams/*.yml"]},
+    # the zoo, as rl-baselines3-zoo's commands (its modules run with python -m sb3_rmaddpg.zoo.<name> too)
+    entry_points={
+        "console_scripts": [
+            "rmaddpg-zoo-tune = sb3_rmaddpg.zoo.tune:console",
+            "rmaddpg-zoo-train = sb3_rmaddpg.zoo.train:console",
+        ]
+    },
     python_requires=">=3.10",
     install_requires=[
         "stable-baselines3>=2.3,<3",

@@ -2,6 +2,7 @@
 PostgreSQL server started here, several workers on one study, failing trials, and training from the
 hyperparameter file or from a trial."""
 
+import argparse
 import contextlib
 import glob
 import io
@@ -21,12 +22,12 @@ import pytest
 import yaml
 from optuna.trial import TrialState
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # `zoo` is a folder of the repository, not part of the installed package
-    sys.path.insert(0, str(ROOT))
+from sb3_rmaddpg.zoo import compare_defaults, train, tune
+from sb3_rmaddpg.zoo.cli import StoreDict
+from sb3_rmaddpg.zoo.study import StudyFull, check_room
+from sb3_rmaddpg.zoo.utils import ALGOS, fail_orphaned_trials, make_model, make_storage, read_hyperparams
 
-from zoo import compare_defaults, train, tune  # noqa: E402
-from zoo.utils import ALGOS, fail_orphaned_trials, make_model, make_storage, read_hyperparams  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 ENV_ID = "sb3_rmaddpg/SimultaneousArrival-v0"
 #: Trials of a few seconds: 20-step episodes, 300 steps of 2 envs, an update every 20 steps.
@@ -75,9 +76,10 @@ def tiny_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study, 
 
 
 def test_env_kwargs_are_python_literals_or_words() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={})
     pairs = ["observability:partial", "comm_budget:20", "max_steps:1e2", "reward:None", "x:[1, 2]"]
-    args = tune.parse_args(["--env-kwargs", *pairs])
-    assert args.env_kwargs == {
+    assert parser.parse_args(["--env-kwargs", *pairs]).env_kwargs == {
         "observability": "partial",
         "comm_budget": 20,
         "max_steps": 100.0,
@@ -85,7 +87,7 @@ def test_env_kwargs_are_python_literals_or_words() -> None:
         "x": [1, 2],
     }
     with pytest.raises(SystemExit):
-        tune.parse_args(["--env-kwargs", "no_colon"])
+        parser.parse_args(["--env-kwargs", "no_colon"])
 
 
 def test_tiny_study_on_the_embedded_storage(tiny_study: tuple[optuna.Study, str, Path]) -> None:
@@ -114,9 +116,13 @@ def test_only_workers_with_the_same_settings_join(tiny_study: tuple[optuna.Study
         run_tune("--metric", "team_dist", "--log-folder", str(logs), "--n-timesteps", "900")
     with pytest.raises(SystemExit, match="learning_starts"):
         run_tune("--metric", "team_dist", "--log-folder", str(logs), "--hyperparams", "n_envs:2")
-    # A sampled value in the file (as after committing tuned values) changes no trial: it may join.
+    # A sampled value in the file (as after committing tuned values) changes no trial: it may join (and,
+    # the study being full, has nothing to do).
     hyperparams = ["--hyperparams", "n_envs:2", "learning_starts:100", "train_freq:20", "learning_rate:0.5"]
-    run_tune("--metric", "team_dist", "--log-folder", str(logs), "--n-trials", "0", *hyperparams)
+    _, out = run_tune(
+        "--metric", "team_dist", "--log-folder", str(logs), "--max-total-trials", "2", *hyperparams
+    )
+    assert "already has 2 trials done or running: nothing to do" in out
 
 
 def test_diverging_and_crashing_trials_do_not_stop_the_study(
@@ -260,11 +266,11 @@ def test_a_surplus_trial_is_closed_untrained() -> None:
     trained = []
 
     def objective(trial: optuna.Trial) -> float:
-        tune.check_room(trial, 3)
+        check_room(trial, 3)
         trained.append(trial.number)
         return 0.0
 
-    study.optimize(objective, n_trials=5, catch=(tune.StudyFull,))
+    study.optimize(objective, n_trials=5, catch=(StudyFull,))
     assert trained == [2]
     assert len(study.trials) == 4  # the worker stopped at its surplus trial
     surplus = study.trials[3]
@@ -307,7 +313,7 @@ def _train(tmp_path: Path, *args: str) -> Path:
 
 def test_train_reads_the_hyperparameter_file(tmp_path: Path) -> None:
     run = _train(tmp_path, "--hyperparams", "batch_size:4")
-    expected = {**read_hyperparams("rmaddpg", ENV_ID), "batch_size": 4, "n_timesteps": 160}
+    expected = {**read_hyperparams("rmaddpg", ENV_ID)[0], "batch_size": 4, "n_timesteps": 160}
     assert run == tmp_path / "rmaddpg" / f"{ENV_ID.replace('/', '-')}_1"
     assert yaml.safe_load((run / "config.yml").read_text()) == expected
     assert yaml.safe_load((run / "args.yml").read_text())["env_kwargs"] == {"max_steps": 20}
@@ -321,7 +327,7 @@ def test_train_reads_the_hyperparameter_file(tmp_path: Path) -> None:
 def test_train_maddpg_from_its_file(tmp_path: Path) -> None:
     run = _train(tmp_path, "--algo", "maddpg")
     assert yaml.safe_load((run / "config.yml").read_text()) == {
-        **read_hyperparams("maddpg", ENV_ID),
+        **read_hyperparams("maddpg", ENV_ID)[0],
         "n_timesteps": 160,
     }
     model = ALGOS["maddpg"].load(run / f"{ENV_ID.replace('/', '-')}.zip")

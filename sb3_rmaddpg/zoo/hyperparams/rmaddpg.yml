@@ -22,3 +22,15 @@ sb3_rmaddpg/SimultaneousArrival-v0:
   train_freq: 25
   gradient_steps: 1
   sequence_length: 25
+
+# Any other env (a Gymnasium id, a PettingZoo module such as mpe2.simple_spread_v4, module:callable):
+# not tuned, a starting point for a study. RecurrentMADDPG's own defaults are the paper's (Section 5.1:
+# learning rate 0.01, tau 0.01, batches of 256 whole episodes, 25600 steps before learning, an update
+# every 100 steps of each env); the batch and learning_starts here are smaller, so that a trial of
+# 100000 steps on short episodes makes updates early. Tune them (and add an entry for the env).
+default:
+  n_timesteps: 100000
+  policy: LstmPolicy
+  n_envs: 8
+  batch_size: 64
+  learning_starts: 3200

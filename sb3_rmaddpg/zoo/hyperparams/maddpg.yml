@@ -12,3 +12,11 @@ sb3_rmaddpg/SimultaneousArrival-v0:
   gamma: 0.95
   train_freq: 100
   gradient_steps: 1
+
+# Any other env: not tuned, a starting point (MADDPG's defaults otherwise, the paper's); see rmaddpg.yml.
+default:
+  n_timesteps: 100000
+  policy: MlpPolicy
+  n_envs: 8
+  batch_size: 64
+  learning_starts: 3200

@@ -1,0 +1,364 @@
+"""Tune (R-)MADDPG with Optuna, as rl-zoo's ``train.py -optimize``.
+
+    rmaddpg-zoo-tune --algo rmaddpg --env sb3_rmaddpg/SimultaneousArrival-v0 \\
+        --env-kwargs observability:partial comm_budget:20 --n-trials 50 --n-timesteps 200000 \\
+        --study-name arrival-po20
+    rmaddpg-zoo-tune --env mpe2.simple_spread_v4 --env-kwargs N:3 max_cycles:25 --n-trials 20
+
+(``python -m sb3_rmaddpg.zoo.tune``, or ``python -m zoo.tune`` from the repository, run the same.)
+
+**Env.** ``--env`` takes any multi-agent env (:func:`~sb3_rmaddpg.zoo.utils.resolve_env`): a registered
+Gymnasium id, a PettingZoo module with a ``parallel_env`` factory, or ``module:callable``. Its entry in
+the hyperparameter file (``--conf-file``, default the installed ``hyperparams/<algo>.yml``) is the base
+of every trial, or the file's ``default`` entry when it has none.
+
+**Objective.** Each trial trains for ``--n-timesteps`` from the hyperparameter file's entry with the
+sampled values laid over it (:mod:`sb3_rmaddpg.zoo.samplers`), and is evaluated ``--n-evaluations`` times on
+``--eval-episodes`` deterministic episodes (the same episodes for every trial: the eval env has a fixed
+seed). By default the value is the last evaluation's mean episode reward: in the arrival task the
+reward is ``-(team_dist + team_diff)`` per step, so it scores both reaching the goal and arriving
+together; ``--metric team_dist`` (any numeric ``info`` key) instead minimises that key's per-step mean
+(the study maximises its negative). Every evaluation is reported to the trial, so the pruner can stop
+poor trials early. The last evaluation's metrics are kept on the trial as ``eval_<key>`` user attrs.
+
+**Storage.** Without ``--storage`` the study lives in a journal file next to the logs,
+``<log-folder>/<algo>/studies/<study-name>/journal.log``; ``--storage`` takes another journal path or an
+SQLAlchemy URL (``postgresql+psycopg://user@host/db``). The study is created or joined
+(``load_if_exists``), so any number of processes, on any number of machines, tune one study together;
+``--n-jobs`` adds threads in a process. Every finished trial is in the storage the moment it ends. A
+killed worker loses only its running trial, which becomes FAIL: through Optuna's heartbeat on RDB
+storages, for a journal file as soon as another worker on the same host starts or ends a trial, and on
+every storage when the worker died before recording itself on the trial
+(:data:`~sb3_rmaddpg.zoo.utils.ORPHAN_GRACE_SECONDS` after the trial's start).
+
+**Trial count.** ``--n-trials`` caps this process's trials (as in rl-zoo); ``--max-total-trials N``
+caps the study: exactly N trials end COMPLETE or PRUNED across all workers. Counted are COMPLETE,
+PRUNED and RUNNING (rl-zoo's choice, with Optuna's ``MaxTrialsCallback``), so a worker stops as soon as
+the trials finished or under way fill the cap; FAIL trials (crashes, killed workers) do not count and
+are made up. Because a worker cannot check and create a trial in one step, two workers can each start
+one trial more at the same instant: such a trial, numbered after N counted ones, is closed at once as
+FAIL (``fail_reason`` "surplus ...") without training, so the cap is never exceeded.
+
+**Failures.** A trial whose losses turn non-finite (``FloatingPointError``) is PRUNED, since divergence
+is a verdict on its hyperparameters that the sampler should learn from; any other exception makes it
+FAIL. Either way ``fail_reason`` records why, and the study goes on. A worker whose trials all
+failed exits non-zero. The settings (env, base hyperparameters, search space, metric, budget) are
+recorded on the study once a trial has started cleanly, and a worker with other settings is refused.
+
+**Report.** At the end the best trial is printed, with its values as an entry for
+the hyperparameter file, and the trials (CSV), the optimisation history and the parameter
+importances (PNG, once two trials are complete) are written to the study folder (``--report-dir``).
+"""
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.study import MaxTrialsCallback
+from optuna.trial import FrozenTrial
+
+from sb3_rmaddpg.zoo.callbacks import REWARD, TrialEvalCallback
+from sb3_rmaddpg.zoo.cli import (
+    MAX_SEED,
+    add_run_args,
+    finish_run_args,
+    folder,
+    integer,
+    make_parser,
+    non_empty,
+    safe_url,
+    storage,
+)
+from sb3_rmaddpg.zoo.samplers import SearchSpace, sample_hyperparams
+from sb3_rmaddpg.zoo.study import (
+    COUNTED_STATES,
+    Settings,
+    SettingsConflict,
+    check_outcome,
+    check_room,
+    make_pruner,
+    make_sampler,
+    print_best,
+    write_report,
+)
+from sb3_rmaddpg.zoo.utils import (
+    EVAL_SEED_OFFSET,
+    env_name,
+    fail_orphaned_trials,
+    make_model,
+    make_storage,
+    record_worker,
+    set_num_threads,
+)
+
+DESCRIPTION = """\
+Tune (R-)MADDPG's hyperparameters with Optuna, as rl-baselines3-zoo does.
+
+Each trial trains --n-timesteps steps from the hyperparameter file's entry for --env (or its
+'default' entry) with sampled learning_rate, tau and batch_size (and the --sample-* ones) laid over
+it, is evaluated --n-evaluations times on --eval-episodes deterministic episodes, and is scored by
+the last evaluation (--metric). Workers that share --storage and --study-name tune one study
+together, on any number of machines. At the end the best trial is printed as an entry for the
+hyperparameter file, and trials.csv and plots are written to the study folder.
+
+Cost: --n-trials x --n-timesteps environment steps per worker, plus the evaluations; the defaults
+(50 trials of the entry's n_timesteps, 64000 for the arrival task) take hours on a CPU. Start with
+a few trials of a short budget."""
+
+EPILOG = """\
+examples:
+  %(prog)s --env sb3_rmaddpg/SimultaneousArrival-v0 --env-kwargs comm_budget:20 --n-trials 20
+  %(prog)s --env mpe2.simple_spread_v4 --env-kwargs N:3 max_cycles:25 --n-timesteps 100000
+  %(prog)s ... --storage postgresql+psycopg://user@host/db --study-name s --max-total-trials 100"""
+
+
+class Objective:
+    """What one trial does, with the run's settings (rl-zoo's ``ExperimentManager.objective``).
+
+    ``numbers`` collects this worker's trials, for the verdict at the end (:func:`check_outcome`).
+    """
+
+    def __init__(self, args: argparse.Namespace, space: SearchSpace, settings: Settings) -> None:
+        self.args, self.space, self.settings = args, space, settings
+        self.numbers: list[int] = []
+
+    def __call__(self, trial: optuna.Trial) -> float:
+        record_worker(trial)  # first: until then, only the grace period tells an orphan from a live trial
+        self.numbers.append(trial.number)
+        check_room(trial, self.args.max_total_trials)
+        try:
+            return self._train(trial)
+        except optuna.TrialPruned:
+            raise
+        except FloatingPointError as error:
+            trial.set_user_attr("fail_reason", f"diverged: {error}")
+            raise optuna.TrialPruned(f"diverged: {error}") from error
+        except Exception as error:
+            if isinstance(error, SettingsConflict):
+                trial.study.stop()
+            trial.set_user_attr("fail_reason", f"{type(error).__name__}: {error}")
+            raise
+
+    def _train(self, trial: optuna.Trial) -> float:
+        args = self.args
+        hyperparams = {**args.base, **sample_hyperparams(trial, self.space, args.base)}
+        trial.set_user_attr("hyperparams", hyperparams)
+        n_envs = hyperparams.get("n_envs", 1)
+        seed = args.seed + trial.number  # a trial's number fixes its seed, whichever worker runs it
+        env = args.env.make(n_envs, seed, args.env_kwargs)
+        eval_env = args.env.make(args.eval_episodes, args.seed + EVAL_SEED_OFFSET, args.env_kwargs)
+        callback = TrialEvalCallback(
+            eval_env,
+            trial,
+            metric=args.metric,
+            n_eval_episodes=args.eval_episodes,
+            eval_freq=max(args.n_timesteps // args.n_evaluations // n_envs, 1),
+            deterministic=True,
+            verbose=0,
+        )
+        start = time.perf_counter()
+        try:
+            model = make_model(args.algo, hyperparams, env, seed, device=args.device)
+            self.settings.record(trial.study)  # the trial started cleanly: its settings work
+            model.learn(args.n_timesteps, callback=callback)
+        finally:
+            env.close()
+            eval_env.close()
+        trial.set_user_attr("train_seconds", round(time.perf_counter() - start, 2))
+        if callback.eval_idx == 0:
+            raise ValueError(f"No evaluation ran in {args.n_timesteps} timesteps; lower --n-evaluations")
+        trial.set_user_attr(f"eval_{REWARD}", callback.last_mean_reward)
+        for key, value in callback.last_metrics.items():
+            trial.set_user_attr(f"eval_{key}", value)
+        if callback.is_pruned:
+            raise optuna.TrialPruned(f"pruned at evaluation {callback.eval_idx}")
+        return callback.objective_value()
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options, each checked here; the env is made once and stepped, so a bad env, env kwarg,
+    hyperparameter key or metric stops the run before any study or trial exists."""
+    parser = make_parser("sb3_rmaddpg.zoo.tune", "rmaddpg-zoo-tune", DESCRIPTION, EPILOG)
+    add_run_args(parser)
+    add = parser.add_argument
+    add("--n-trials", type=integer(1), default=50, help="trials of this process at most")
+    add(
+        "--max-total-trials",
+        type=integer(1),
+        default=None,
+        help="trials of the whole study (default: no cap)",
+    )
+    add(
+        "--n-jobs",
+        type=integer(1, also=(-1,)),
+        default=1,
+        help="trials run in parallel threads (-1: one per CPU)",
+    )
+    add(
+        "--n-timesteps",
+        type=integer(1),
+        default=None,
+        help="budget per trial (default: the entry's n_timesteps)",
+    )
+    add("--n-evaluations", type=integer(1), default=10, help="evaluations (and pruner reports) per trial")
+    add("--eval-episodes", type=integer(1), default=20, help="episodes per evaluation")
+    add(
+        "--metric", type=non_empty, default=REWARD, help="'reward' (maximised) or an env info key (minimised)"
+    )
+    add("--sampler", choices=["tpe", "random"], default="tpe", help="how trials are proposed")
+    add(
+        "--pruner",
+        choices=["median", "halving", "none"],
+        default="median",
+        help="how trials are stopped early",
+    )
+    add("--n-startup-trials", type=integer(0), default=10, help="random trials before TPE and pruning")
+    add(
+        "--batch-sizes",
+        type=integer(1),
+        nargs="+",
+        default=list(SearchSpace.batch_sizes),
+        help="batch sizes to sample, in sequences (episodes, or sequence_length windows)",
+    )
+    for name in ("gamma", "train-freq", "lstm-hidden-size", "sequence-length", "burn-in"):
+        add(f"--sample-{name}", action="store_true", help=f"also sample {name.replace('-', '_')}")
+    add("--study-name", type=non_empty, default=None, help="default: <algo>-<env>")
+    add(
+        "--storage",
+        type=storage,
+        default=None,
+        help="SQLAlchemy URL or journal file (default: a journal in the study folder)",
+    )
+    add("--log-folder", type=folder, default=Path("logs"), help="studies go to <log-folder>/<algo>/studies/")
+    add(
+        "--report-dir", type=folder, default=None, help="for trials.csv and plots (default: the study folder)"
+    )
+    add(
+        "--sampler-seed",
+        type=integer(0, MAX_SEED),
+        default=None,
+        help="for a reproducible single worker; workers need distinct ones (default: random)",
+    )
+    args = parser.parse_args(argv)
+    burn_in_possible = args.sample_sequence_length or args.hyperparams.get("sequence_length") is not None
+    if args.sample_burn_in and not burn_in_possible:
+        parser.error(
+            "argument --sample-burn-in: burn-in applies to cut sequences; add --sample-sequence-length "
+            "or --hyperparams sequence_length:N"
+        )
+    finish_run_args(parser, args)
+    if args.metric != REWARD and args.metric not in args.metrics:
+        parser.error(
+            f"argument --metric: {args.metric!r} is neither 'reward' nor one of the metrics of "
+            f"{args.env}: {args.metrics}"
+        )
+    if args.n_timesteps is None:
+        if "n_timesteps" not in args.base:
+            parser.error(f"argument --n-timesteps: needed, since entry {args.entry!r} has no n_timesteps")
+        args.n_timesteps = int(args.base["n_timesteps"])
+    n_envs = args.base.get("n_envs", 1)
+    if args.n_evaluations * n_envs > args.n_timesteps:
+        parser.error(
+            f"argument --n-evaluations: {args.n_evaluations} evaluations do not fit in {args.n_timesteps} "
+            f"timesteps of {n_envs} envs; at most {args.n_timesteps // n_envs}"
+        )
+    args.study_name = args.study_name or f"{args.algo}-{env_name(args.env.name)}"
+    return args
+
+
+def main(argv: list[str] | None = None) -> optuna.Study:
+    """Run the study; :return: it, as the storage holds it at the end.
+
+    :raises SystemExit: non-zero when the settings conflict with the study's, or every trial of this
+        worker failed
+    """
+    args = parse_args(argv)
+    set_num_threads(args.num_threads)
+    space = SearchSpace(
+        batch_sizes=tuple(args.batch_sizes),
+        gamma=args.sample_gamma,
+        train_freq=args.sample_train_freq,
+        lstm_hidden_size=args.sample_lstm_hidden_size,
+        sequence_length=args.sample_sequence_length,
+        burn_in=args.sample_burn_in,
+    )
+    settings = Settings(
+        {
+            "algo": args.algo,
+            "env": args.env.name,
+            "env_kwargs": args.env_kwargs,
+            # what trials take from the file: sampled keys and the budget (--n-timesteps) are overridden
+            "hyperparams": {
+                k: v for k, v in args.base.items() if k not in space.sampled_keys() | {"n_timesteps"}
+            },
+            "search_space": space.to_dict(),
+            "metric": args.metric,
+            "n_timesteps": args.n_timesteps,
+            "n_evaluations": args.n_evaluations,
+            "eval_episodes": args.eval_episodes,
+        }
+    )
+    study_dir = args.log_folder / args.algo / "studies" / args.study_name
+    storage_name = args.storage or str(study_dir / "journal.log")
+    study = optuna.create_study(
+        storage=make_storage(storage_name),
+        study_name=args.study_name,
+        sampler=make_sampler(args.sampler, args.n_startup_trials, args.sampler_seed),
+        pruner=make_pruner(args.pruner, args.n_startup_trials, args.n_evaluations),
+        direction="maximize",
+        load_if_exists=True,
+    )
+    try:
+        settings.check(study)
+    except SettingsConflict as error:
+        raise SystemExit(str(error)) from None
+    orphans = fail_orphaned_trials(study)
+    if orphans:
+        print(f"Marked FAIL the trials of exited workers: {orphans}")
+    print(
+        f"Study {args.study_name!r} in {safe_url(storage_name)}: {args.env} with entry {args.entry!r}, "
+        f"up to {args.n_trials} trial(s) here of {args.n_timesteps} timesteps, {args.n_evaluations} "
+        f"evaluation(s) of {args.eval_episodes} episodes each"
+    )
+
+    # Before each next trial: a worker killed meanwhile must neither hold a place under the cap nor
+    # stay RUNNING (for RDB storages Optuna's heartbeat also does this, but only after a grace period).
+    callbacks: list[Callable[[optuna.Study, FrozenTrial], Any]] = [lambda s, _: fail_orphaned_trials(s)]
+    room = True
+    if args.max_total_trials is not None:
+        callbacks.append(MaxTrialsCallback(args.max_total_trials, states=COUNTED_STATES))
+        counted = len(study.get_trials(deepcopy=False, states=COUNTED_STATES))
+        room = counted < args.max_total_trials
+        if not room:
+            print(f"Study {args.study_name!r} already has {counted} trials done or running: nothing to do")
+    objective = Objective(args, space, settings)
+    try:
+        if room:
+            study.optimize(
+                objective,
+                n_trials=args.n_trials,
+                n_jobs=args.n_jobs,
+                catch=(Exception,),
+                callbacks=callbacks,
+                gc_after_trial=True,
+            )
+    except KeyboardInterrupt:
+        print("Interrupted: the finished trials are in the storage")
+    print_best(study, args.env.name)
+    for path in write_report(study, args.report_dir or study_dir):
+        print(f"Wrote {path}")
+    check_outcome(study, objective.numbers)
+    return study
+
+
+def console() -> None:
+    """The ``rmaddpg-zoo-tune`` command: :func:`main`, whose return value a console script would take
+    for its exit status."""
+    main()
+
+
+if __name__ == "__main__":
+    main()

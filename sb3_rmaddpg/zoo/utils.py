@@ -1,0 +1,308 @@
+"""What ``tune``, ``train`` and ``compare_defaults`` share: algorithms by name, the hyperparameter files,
+envs named on the command line, and Optuna storages with their orphaned trials."""
+
+import contextlib
+import difflib
+import importlib
+import inspect
+import os
+import socket
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import optuna
+import torch as th
+import yaml
+from optuna.exceptions import UpdateFinishedTrialError
+from optuna.storages import BaseStorage, JournalStorage, RDBStorage
+from optuna.storages.journal import JournalFileBackend
+from optuna.trial import TrialState
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_rmaddpg import MADDPG, RecurrentMADDPG, make_arrival_vec_env, make_multiagent_vec_env
+from sb3_rmaddpg.common.vec_env import metric_keys
+from sb3_rmaddpg.envs import ENV_ID
+
+ALGOS: dict[str, type[RecurrentMADDPG]] = {"rmaddpg": RecurrentMADDPG, "maddpg": MADDPG}
+#: The hyperparameter files installed with the package, ``<algo>.yml``.
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+#: Entry of a hyperparameter file for envs without their own.
+DEFAULT_ENTRY = "default"
+#: Entries of a hyperparameter file that shape the run, not the algorithm's constructor.
+RUN_KEYS = frozenset({"n_timesteps", "n_envs"})
+#: Constructor arguments the zoo sets itself, from its own options.
+ZOO_SET_KEYS = {
+    "env": "--env",
+    "env_kwargs": "--env-kwargs",
+    "seed": "--seed",
+    "device": "--device",
+    "tensorboard_log": "--log-folder",
+    "verbose": "--verbose",
+}
+#: Seconds between heartbeats of an RDB storage; a RUNNING trial silent for three of them is failed
+#: by the next worker that starts a trial, so a killed worker's trial does not stay RUNNING forever.
+HEARTBEAT_INTERVAL = 60
+#: Seconds a RUNNING trial may go without a recorded worker (host and pid, written a moment after
+#: Optuna creates it) before any worker fails it as orphaned: the worker died in between. Compared
+#: with the trial's start time, so on several machines their clocks must agree to well within this.
+ORPHAN_GRACE_SECONDS = 60
+#: Seed of evaluation envs past the training seeds (``seed + k``), so no run evaluates on its training
+#: episodes, and every trial of a study on the same ones.
+EVAL_SEED_OFFSET = 1_000_000
+
+
+@dataclass(frozen=True)
+class ZooEnv:
+    """An env as ``--env`` names it: the text (the study's record and the folder names) and what
+    makes one copy, a Gymnasium id or a PettingZoo ``ParallelEnv`` factory."""
+
+    name: str
+    factory: str | Callable[..., Any]
+
+    def __str__(self) -> str:
+        return self.name
+
+    def make(self, n_envs: int, seed: int | None, env_kwargs: dict[str, Any]) -> VecEnv:
+        """A monitored VecEnv of ``n_envs`` copies.
+
+        The arrival task gets its batched VecEnv (all copies in one NumPy call per step, several times
+        faster than a ``DummyVecEnv``); other envs go through the package's boundary and SB3's
+        ``make_vec_env``. Both are monitored, so ``evaluate_policy`` reads episode rewards from the monitor.
+        """
+        if self.factory == ENV_ID:
+            return make_multiagent_vec_env(make_arrival_vec_env(n_envs, seed=seed, **env_kwargs))
+        return make_multiagent_vec_env(self.factory, n_envs, seed, env_kwargs=env_kwargs)
+
+
+def env_name(env: str) -> str:
+    """An env as a folder name (``sb3_rmaddpg/SimultaneousArrival-v0`` has a slash, factories a colon)."""
+    return env.replace("/", "-").replace(":", "-")
+
+
+def _import_attribute(path: str) -> Any:
+    """``pkg.mod`` (a module) or ``pkg.mod.attr`` / ``pkg.mod:attr`` (an attribute of one), or None."""
+    module_name, sep, attribute = path.partition(":")
+    candidates = [(module_name, attribute)] if sep else [(path, ""), tuple(path.rsplit(".", 1))]
+    for module_path, attr in candidates:
+        try:
+            module = importlib.import_module(module_path)
+        except (ImportError, ValueError):
+            continue
+        if not attr:
+            return module
+        if hasattr(module, attr):
+            return getattr(module, attr)
+    return None
+
+
+def resolve_env(text: str) -> ZooEnv:
+    """What ``--env`` accepts, tried in this order: a registered Gymnasium id (``module:Env-v0`` imports
+    the module first, as ``gym.make`` does), a PettingZoo module with a ``parallel_env`` factory
+    (``mpe2.simple_spread_v4``), or any callable that makes an env (``module:callable``,
+    ``module.callable``).
+
+    Whether the env is multi-agent is known only once one is made (:func:`check_env`).
+
+    :raises ValueError: naming the forms accepted and the closest registered ids
+    """
+    if text in gym.registry:
+        return ZooEnv(text, text)
+    found = _import_attribute(text) if "." in text or ":" in text else None
+    if ":" in text and found is None and text.partition(":")[2] in gym.registry:
+        return ZooEnv(text, text)  # imported by _import_attribute, which registered the id
+    if inspect.ismodule(found) and callable(getattr(found, "parallel_env", None)):
+        return ZooEnv(text, found.parallel_env)
+    if callable(found) and not inspect.ismodule(found):
+        return ZooEnv(text, found)
+    close = difflib.get_close_matches(text, list(gym.registry), n=3)
+    raise ValueError(
+        f"{text!r} is neither a registered Gymnasium id{f' (closest: {close})' if close else ''}, nor a "
+        "PettingZoo module with a parallel_env (e.g. mpe2.simple_spread_v4), nor module:callable "
+        "returning an env"
+    )
+
+
+def info_metric_keys(env: VecEnv) -> list[str]:
+    """The numeric ``info`` keys of one random step: the metrics the algorithm and evaluations average."""
+    env.reset()
+    actions = np.stack([env.action_space.sample() for _ in range(env.num_envs)])
+    info = env.step(actions)[3][0]
+    return sorted(metric_keys(info))
+
+
+def check_env(env: ZooEnv, env_kwargs: dict[str, Any]) -> list[str]:
+    """Make one copy and take one step, so a single-agent env or a wrong env kwarg fails before any
+    trial or study exists.
+
+    :return: the env's metrics (:func:`info_metric_keys`)
+    :raises ValueError: naming ``--env`` or ``--env-kwargs``, whichever is at fault
+    """
+    try:
+        probe = env.make(1, 0, env_kwargs)
+    except Exception as error:
+        option = "--env"
+        if env_kwargs:
+            with contextlib.suppress(Exception), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                env.make(1, 0, {}).close()
+                option = "--env-kwargs"  # the env works without them
+        given = env_kwargs if option == "--env-kwargs" else env.name
+        kind = "" if isinstance(error, ValueError) else f"{type(error).__name__}: "
+        raise ValueError(f"{option}: {given!r}: {kind}{error}") from error
+    try:
+        return info_metric_keys(probe)
+    finally:
+        probe.close()
+
+
+def read_hyperparams(algo: str, env: str, conf_file: Path | None = None) -> tuple[dict[str, Any], str]:
+    """The entry for ``env`` in ``conf_file`` (default: the installed ``hyperparams/<algo>.yml``), or its
+    :data:`DEFAULT_ENTRY` when it has none.
+
+    :return: the entry and its key in the file
+    :raises ValueError: naming the file and its entries, when it has neither
+    """
+    path = conf_file or HYPERPARAMS_DIR / f"{algo}.yml"
+    entries = yaml.safe_load(path.read_text()) or {}
+    key = env if env in entries else DEFAULT_ENTRY
+    if key not in entries:
+        raise ValueError(
+            f"No entry for {env!r} and no {DEFAULT_ENTRY!r} entry in {path}; it has {sorted(entries)}"
+        )
+    return dict(entries[key]), key
+
+
+def check_hyperparams(algo: str, hyperparams: dict[str, Any], source: str) -> None:
+    """Refuse keys the algorithm's constructor does not take, before any trial fails on them.
+
+    :param source: where the keys come from, for the message (``--hyperparams``, a file's entry)
+    :raises ValueError: naming the key, where it came from and the keys allowed
+    """
+    allowed = set(inspect.signature(ALGOS[algo]).parameters) - set(ZOO_SET_KEYS) - {"_init_setup_model"}
+    allowed |= RUN_KEYS
+    for key in hyperparams:
+        if key in ZOO_SET_KEYS:
+            raise ValueError(f"{source}: {key!r} is set by the zoo's {ZOO_SET_KEYS[key]} option; use that")
+        if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"{source}: unknown key {key!r}{hint}; {algo} takes {sorted(allowed)}")
+
+
+def trial_entry(trial: optuna.trial.FrozenTrial) -> dict[str, Any]:
+    """A trial's hyperparameters as a file entry (the run's budget left out)."""
+    return {key: value for key, value in trial.user_attrs["hyperparams"].items() if key != "n_timesteps"}
+
+
+def make_model(
+    algo: str, hyperparams: dict[str, Any], env: VecEnv, seed: int | None, **kwargs: Any
+) -> RecurrentMADDPG:
+    """The algorithm built from a hyperparameter entry (its run keys left out) on ``env``."""
+    algo_kwargs = {key: value for key, value in hyperparams.items() if key not in RUN_KEYS}
+    return ALGOS[algo](env=env, seed=seed, **algo_kwargs, **kwargs)
+
+
+def set_num_threads(num_threads: int | None) -> None:
+    """Cap torch's threads: on a few shared cores one thread per process (or per ``n_jobs``) is fastest."""
+    if num_threads is not None:
+        th.set_num_threads(num_threads)
+
+
+def safe_url(storage: str) -> str:
+    """The storage as it may be printed: an SQLAlchemy URL with its password hidden."""
+    if "://" not in storage:
+        return storage
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(storage).render_as_string(hide_password=True)
+    except Exception:  # not a URL SQLAlchemy can read: nothing to hide reliably
+        return storage.split("://")[0] + "://..."
+
+
+def make_storage(storage: str) -> BaseStorage:
+    """An SQLAlchemy URL (``postgresql+psycopg://...``, ``sqlite:///...``) or a journal file path.
+
+    RDB storages get a heartbeat (:data:`HEARTBEAT_INTERVAL`), so a killed worker's trial becomes FAIL;
+    a journal file has none, which :func:`fail_orphaned_trials` makes up for on one host.
+
+    :raises SystemExit: naming ``--storage`` (its password hidden) when it cannot be opened
+    """
+    try:
+        if "://" in storage:
+            with warnings.catch_warnings():  # the heartbeat is experimental in Optuna, and needed here
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return RDBStorage(
+                    storage, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=3 * HEARTBEAT_INTERVAL
+                )
+        Path(storage).parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(storage))
+    except Exception as error:  # SQLAlchemy's, the driver's or the filesystem's: all say "cannot open"
+        reason = str(getattr(error, "orig", None) or error).strip().splitlines()[0]
+        raise SystemExit(
+            f"--storage {safe_url(storage)!r}: cannot open it: {type(error).__name__}: {reason}"
+        ) from None
+
+
+def record_worker(trial: optuna.Trial) -> None:
+    """Note which process runs the trial, for :func:`fail_orphaned_trials` and for the report."""
+    trial.set_user_attr("host", socket.gethostname())
+    trial.set_user_attr("pid", os.getpid())
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def _orphan_reason(trial: optuna.trial.FrozenTrial, host: str, now: datetime) -> str | None:
+    """Why a RUNNING trial has no live worker, or None while it may have one."""
+    pid = trial.user_attrs.get("pid")
+    if pid is None:
+        started = trial.datetime_start or now
+        if now - started > timedelta(seconds=ORPHAN_GRACE_SECONDS):
+            return f"orphaned: no worker recorded within {ORPHAN_GRACE_SECONDS} s of its start"
+        return None
+    if trial.user_attrs.get("host") == host and not _process_alive(pid):
+        return f"orphaned: its worker (pid {pid} on {host}) exited"
+    return None
+
+
+def fail_orphaned_trials(study: optuna.Study) -> list[int]:
+    """Mark FAIL the RUNNING trials whose worker is gone, so that they neither stay RUNNING forever nor
+    hold a place under ``--max-total-trials``.
+
+    Optuna's heartbeat does this for RDB storages (across machines, after a grace period) once a trial
+    has beaten; for journal files, and for trials whose worker died before its first beat, a trial is
+    orphaned when the process recorded by :func:`record_worker` ran on this host and has exited, or when
+    no process was recorded :data:`ORPHAN_GRACE_SECONDS` after its start (killed between Optuna's
+    ``ask`` and the record), on every storage.
+
+    :return: the numbers of the trials marked FAIL
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+    host, now, failed = socket.gethostname(), datetime.now(), []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        reason = _orphan_reason(trial, host, now)
+        if reason is None:
+            continue
+        try:  # another worker starting now may fail it first
+            study._storage.set_trial_user_attr(trial._trial_id, "fail_reason", reason)
+            study.tell(trial.number, state=TrialState.FAIL, skip_if_finished=True)
+        except UpdateFinishedTrialError:
+            continue
+        failed.append(trial.number)
+    return failed
