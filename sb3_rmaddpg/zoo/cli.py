@@ -100,7 +100,8 @@ def conf_file(text: str) -> Path:
     try:
         entries = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
-        raise argparse.ArgumentTypeError(f"{text!r} cannot be read as YAML: {error}") from None
+        reason = " ".join(str(error).split())  # YAML's messages span lines, with a caret under the spot
+        raise argparse.ArgumentTypeError(f"{text!r} cannot be read as YAML: {reason}") from None
     if not isinstance(entries, dict):
         raise argparse.ArgumentTypeError(f"{text!r} holds no entries; expected a mapping of env -> values")
     return path
@@ -229,9 +230,12 @@ def finish_run_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         parser.error(f"argument --env: {error}")
     try:
         check_hyperparams(args.algo, args.hyperparams, "--hyperparams")
-        base, args.entry = read_hyperparams(args.algo, args.env.name, args.conf_file)
-        check_hyperparams(args.algo, base, f"entry {args.entry!r} of {args.conf_file or f'{args.algo}.yml'}")
         args.metrics = check_env(args.env, args.env_kwargs)
     except ValueError as error:  # messages that start with the option at fault
-        parser.error(f"argument {error}" if str(error).startswith("--") else str(error))
+        parser.error(f"argument {error}")
+    try:
+        base, args.entry = read_hyperparams(args.algo, args.env.name, args.conf_file)
+        check_hyperparams(args.algo, base, f"entry {args.entry!r}")
+    except ValueError as error:
+        parser.error(f"argument --conf-file: {error}" if args.conf_file else str(error))
     args.base = {**base, **args.hyperparams}

@@ -173,7 +173,7 @@ def read_hyperparams(algo: str, env: str, conf_file: Path | None = None) -> tupl
     key = env if env in entries else DEFAULT_ENTRY
     if key not in entries:
         raise ValueError(
-            f"No entry for {env!r} and no {DEFAULT_ENTRY!r} entry in {path}; it has {sorted(entries)}"
+            f"no entry for {env!r} and no {DEFAULT_ENTRY!r} entry in {path}; it has {sorted(entries)}"
         )
     return dict(entries[key]), key
 
