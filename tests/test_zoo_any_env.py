@@ -1,0 +1,176 @@
+"""The zoo beyond the arrival task and the repository: tuning a PettingZoo (mpe2) task end to end, the
+installed command run from another folder, a worker whose trials all fail, and a worker killed with
+SIGKILL between Optuna creating its trial and the zoo recording it."""
+
+import contextlib
+import io
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+from optuna.trial import TrialState
+
+from sb3_rmaddpg.zoo import train, tune, utils
+from sb3_rmaddpg.zoo.utils import fail_orphaned_trials, make_storage
+
+pytest.importorskip("mpe2", reason="the mpe2 tasks come with the extra: pip install -e '.[extra]'")
+
+ROOT = Path(__file__).resolve().parents[1]
+SPREAD = "mpe2.simple_spread_v4"
+#: Trials of a few seconds on simple_spread: 2 agents, 10-step episodes, 200 steps of 2 envs.
+TINY_SPREAD = [
+    *("--env", SPREAD, "--env-kwargs", "N:2", "max_cycles:10"),
+    *("--hyperparams", "n_envs:2", "learning_starts:40", "train_freq:10"),
+    *("--batch-sizes", "4", "--n-timesteps", "200", "--n-evaluations", "2", "--eval-episodes", "2"),
+    *("--n-startup-trials", "1", "--num-threads", "1", "--pruner", "none"),
+]
+
+
+def quietly(main, argv: list[str]) -> tuple[object, str]:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        result = main(argv)
+    return result, out.getvalue()
+
+
+def test_tune_and_train_an_mpe2_task(tmp_path: Path) -> None:
+    study, out = quietly(tune.main, [*TINY_SPREAD, "--n-trials", "2", "--log-folder", str(tmp_path)])
+    assert study.study_name == f"rmaddpg-{SPREAD}"
+    trials = study.get_trials(states=(TrialState.COMPLETE,))
+    assert [t.number for t in trials] == [0, 1]
+    for trial in trials:
+        assert trial.value == pytest.approx(trial.user_attrs["eval_reward"])
+        assert list(trial.intermediate_values) == [1, 2]
+        # the file has no entry for the task: its 'default' entry, with --hyperparams over it
+        assert trial.user_attrs["hyperparams"]["policy"] == "LstmPolicy"
+        assert trial.user_attrs["hyperparams"]["n_envs"] == 2
+    assert study.user_attrs["config"]["env"] == SPREAD
+    assert "with entry 'default', up to 2 trial(s) here of 200 timesteps" in out
+    assert yaml.safe_load(out[out.index(f"{SPREAD}:") :].split("\n\n")[0])[SPREAD]["batch_size"] == 4
+
+    journal = next(tmp_path.glob("rmaddpg/studies/*/journal.log"))
+    run, _ = quietly(
+        train.main,
+        [
+            *("--env", SPREAD, "--env-kwargs", "N:2", "max_cycles:10", "--n-timesteps", "80"),
+            *("--trial-id", "1", "--storage", str(journal), "--study-name", study.study_name),
+            *("--eval-freq", "40", "--eval-episodes", "2", "--log-folder", str(tmp_path), "-v", "0"),
+        ],
+    )
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["learning_rate"] == study.trials[1].params["learning_rate"]
+    model = utils.ALGOS["rmaddpg"].load(run / f"{SPREAD}.zip")
+    assert model.policy.joint.agents == ["agent_0", "agent_1"]
+
+
+def test_the_installed_command_runs_from_another_folder(tmp_path: Path) -> None:
+    command = shutil.which("rmaddpg-zoo-tune", path=str(Path(sys.executable).parent))
+    if command is None:
+        pytest.skip("rmaddpg-zoo-tune is not installed next to this Python: pip install -e . creates it")
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}  # not the checkout
+    help_text = subprocess.run([command, "--help"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert help_text.returncode == 0, help_text.stderr
+    assert help_text.stdout.startswith("usage: rmaddpg-zoo-tune ")
+    assert "trials of this process at most (default: 50)" in " ".join(help_text.stdout.split())
+    assert "``" not in help_text.stdout and ":mod:" not in help_text.stdout  # no reStructuredText
+
+    result = subprocess.run(
+        [command, *TINY_SPREAD, "--n-trials", "1", "--study-name", "installed"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    journal = tmp_path / "logs" / "rmaddpg" / "studies" / "installed" / "journal.log"
+    study = optuna.load_study(study_name="installed", storage=make_storage(str(journal)))
+    assert [t.state for t in study.trials] == [TrialState.COMPLETE]
+
+
+def test_the_repository_shim_keeps_python_m_zoo(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "zoo.train", "--help"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("usage: python -m zoo.train ")
+
+
+def test_a_worker_whose_trials_all_fail_exits_non_zero_and_records_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(*args: object, **kwargs: object) -> object:
+        raise ValueError("tau must be in (0, 1], got 5")  # as a bad value the algorithm refuses
+
+    storage = ["--storage", str(tmp_path / "journal.log"), "--study-name", "s", "--log-folder", str(tmp_path)]
+    with monkeypatch.context() as patch:
+        patch.setattr(tune, "make_model", broken)
+        with pytest.raises(SystemExit) as raised:
+            quietly(tune.main, [*TINY_SPREAD, *storage, "--n-trials", "2"])
+    assert raised.value.code == (
+        "All 2 trial(s) of this worker failed: "
+        "{0: 'ValueError: tau must be in (0, 1], got 5', 1: 'ValueError: tau must be in (0, 1], got 5'}"
+    )
+    study = optuna.load_study(study_name="s", storage=make_storage(storage[1]))
+    assert "config" not in study.user_attrs  # no trial started cleanly: nothing to refuse a rerun on
+
+    # the corrected rerun, with other settings, is accepted and records its own
+    study, _ = quietly(tune.main, [*TINY_SPREAD, *storage, "--n-trials", "1", "--n-evaluations", "1"])
+    assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.FAIL, TrialState.COMPLETE]
+    assert study.user_attrs["config"]["n_evaluations"] == 1
+
+
+#: A zoo worker killed by SIGKILL the instant Optuna's ask() has created its trial, before the zoo's
+#: objective records its host and pid on it.
+KILLED_AFTER_ASK = textwrap.dedent(
+    """
+    import os, signal, sys
+    import optuna
+    from sb3_rmaddpg.zoo import tune
+
+    ask = optuna.Study.ask
+
+    def ask_then_die(self, *args, **kwargs):
+        trial = ask(self, *args, **kwargs)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    optuna.Study.ask = ask_then_die
+    tune.main(sys.argv[1:])
+    """
+)
+
+
+@pytest.mark.parametrize("kind", ["journal", "sqlite"])
+def test_a_worker_killed_after_ask_leaves_no_orphan(
+    kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    url = str(tmp_path / "journal.log") if kind == "journal" else f"sqlite:///{tmp_path / 'study.db'}"
+    common = [*TINY_SPREAD, "--storage", url, "--study-name", "s", "--max-total-trials", "2"]
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_AFTER_ASK, *common, "--log-folder", str(tmp_path / "killed")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    study = optuna.load_study(study_name="s", storage=make_storage(url))
+    (orphan,) = study.trials
+    assert orphan.state == TrialState.RUNNING and "pid" not in orphan.user_attrs  # the window was hit
+    assert fail_orphaned_trials(study) == []  # within the grace period it may still be a live worker's
+
+    monkeypatch.setattr(utils, "ORPHAN_GRACE_SECONDS", 0.5)
+    time.sleep(0.6)
+    study, out = quietly(tune.main, [*common, "--n-trials", "5", "--log-folder", str(tmp_path / "next")])
+    assert "Marked FAIL the trials of exited workers: [0]" in out
+    assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
+    assert (
+        study.trials[0].user_attrs["fail_reason"] == "orphaned: no worker recorded within 0.5 s of its start"
+    )
