@@ -27,6 +27,7 @@ extras = {
         "sphinx-rtd-theme>=2",
         "myst-parser>=3",
         "matplotlib>=3.6",
+        "pyyaml>=6",  # the zoo's API pages import it
     ],
     "benchmarks": [
         "mpe2>=1.2",

@@ -1,4 +1,4 @@
-"""Train (R-)MADDPG with the zoo's hyperparameters, as rl-zoo's ``train.py``.
+"""Train (R-)MADDPG with the zoo's hyperparameters, as rl-zoo's ``train.py``::
 
     rmaddpg-zoo-train --algo rmaddpg --env sb3_rmaddpg/SimultaneousArrival-v0 \\
         [--env-kwargs observability:partial comm_budget:20] [--hyperparams key:value ...]

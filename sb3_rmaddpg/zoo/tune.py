@@ -1,4 +1,4 @@
-"""Tune (R-)MADDPG with Optuna, as rl-zoo's ``train.py -optimize``.
+"""Tune (R-)MADDPG with Optuna, as rl-zoo's ``train.py -optimize``::
 
     rmaddpg-zoo-tune --algo rmaddpg --env sb3_rmaddpg/SimultaneousArrival-v0 \\
         --env-kwargs observability:partial comm_budget:20 --n-trials 50 --n-timesteps 200000 \\
