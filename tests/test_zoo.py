@@ -139,7 +139,9 @@ def test_diverging_and_crashing_trials_do_not_stop_the_study(
 
     monkeypatch.setattr(tune, "make_model", crash_trial_1)
     with pytest.warns(UserWarning, match="out of range"):
-        study, out = run_tune("--storage", storage, "--study-name", "faults", "--n-trials", "3")
+        study, out = run_tune(
+            "--storage", storage, "--study-name", "faults", "--n-trials", "3", "--log-folder", str(tmp_path)
+        )
     pruned, failed, complete = study.trials
     assert pruned.state == TrialState.PRUNED
     assert pruned.user_attrs["fail_reason"].startswith("diverged: Update 0 would have made the")
