@@ -86,6 +86,21 @@ TUNE_CASES = {
         "'seed' is set by the zoo's --seed",
     ),
     "hyperparams empty key": (["--hyperparams", ":3"], "--hyperparams", "expected key:value pairs, got ':3'"),
+    "hyperparams n_envs zero": (
+        ["--hyperparams", "n_envs:0"],
+        "--hyperparams",
+        "n_envs=0; expected an integer",
+    ),
+    "hyperparams n_timesteps float": (
+        ["--hyperparams", "n_timesteps:1e5"],
+        "--hyperparams",
+        "n_timesteps=100000.0; expected an integer >= 1",
+    ),
+    "hyperparams policy unknown": (
+        ["--hyperparams", "policy:CnnPolicy"],
+        "--hyperparams",
+        "policy='CnnPolicy'",
+    ),
     "sample-burn-in without sequences": (["--sample-burn-in"], "--sample-burn-in", "add --sample-sequence"),
 }
 

@@ -40,7 +40,13 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return text
 
 
-def make_parser(module: str, script: str, description: str, epilog: str) -> argparse.ArgumentParser:
+#: Usage line of the commands with :func:`add_run_args` (argparse's own lists all 30 options).
+RUN_USAGE = "%(prog)s [--algo ALGO] [--env ENV] [--env-kwargs KEY:VALUE ...] [options]"
+
+
+def make_parser(
+    module: str, script: str, description: str, epilog: str = "", usage: str | None = RUN_USAGE
+) -> argparse.ArgumentParser:
     """A parser named as the user ran it: the console script ``script``, or ``python -m <module>``
     (also through the repository's ``zoo/`` shim)."""
     run_as = Path(sys.argv[0]).name
@@ -50,7 +56,7 @@ def make_parser(module: str, script: str, description: str, epilog: str) -> argp
         run_as = f"python -m {main}"
     return argparse.ArgumentParser(
         prog=run_as,
-        usage="%(prog)s [--algo ALGO] [--env ENV] [--env-kwargs KEY:VALUE ...] [options]",
+        usage=usage,
         description=description,
         epilog=epilog,
         formatter_class=HelpFormatter,

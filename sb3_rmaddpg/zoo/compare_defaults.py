@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "rmaddpg-zoo-compare-defaults",
         "Train the arrival task's tuned entry and the paper's defaults for the same timesteps and seeds,\n"
         "and write their evaluations as JSON (see the module's documentation for the arms).",
-        "",
+        usage=None,
     )
     parser.add_argument("--env-kwargs", nargs="*", action=StoreDict, default={}, help="key:value ...")
     parser.add_argument(

@@ -179,10 +179,12 @@ def read_hyperparams(algo: str, env: str, conf_file: Path | None = None) -> tupl
 
 
 def check_hyperparams(algo: str, hyperparams: dict[str, Any], source: str) -> None:
-    """Refuse keys the algorithm's constructor does not take, before any trial fails on them.
+    """Refuse keys the algorithm's constructor does not take, and bad values of the keys the zoo reads
+    itself (the run keys, the policy's name), before any trial fails on them; the algorithm checks the
+    values of the rest when a trial builds it.
 
     :param source: where the keys come from, for the message (``--hyperparams``, a file's entry)
-    :raises ValueError: naming the key, where it came from and the keys allowed
+    :raises ValueError: naming the key, where it came from and what is allowed
     """
     allowed = set(inspect.signature(ALGOS[algo]).parameters) - set(ZOO_SET_KEYS) - {"_init_setup_model"}
     allowed |= RUN_KEYS
@@ -193,6 +195,13 @@ def check_hyperparams(algo: str, hyperparams: dict[str, Any], source: str) -> No
             close = difflib.get_close_matches(key, sorted(allowed), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(f"{source}: unknown key {key!r}{hint}; {algo} takes {sorted(allowed)}")
+    for key in RUN_KEYS & hyperparams.keys():
+        value = hyperparams[key]
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{source}: {key}={value!r}; expected an integer >= 1")
+    policies = sorted(ALGOS[algo].policy_aliases)
+    if isinstance(hyperparams.get("policy"), str) and hyperparams["policy"] not in policies:
+        raise ValueError(f"{source}: policy={hyperparams['policy']!r}; {algo} takes {policies}")
 
 
 def trial_entry(trial: optuna.trial.FrozenTrial) -> dict[str, Any]:
