@@ -6,12 +6,14 @@ from pathlib import Path
 from benchmarks.paper.experiments import (
     DEFAULT_SETTINGS,
     EXAMPLES_CONFIG,
+    EXPERIMENT_SETTINGS,
     EXPERIMENTS,
+    ORIGINAL_REWARD_EXPERIMENTS,
     QUICK_SETTINGS,
     Settings,
     runs_of,
-    sweep,
 )
+from benchmarks.paper.training import sweep
 
 #: What ``all`` runs: the paper's three experiments of Section 5.2, then its example episodes.
 PAPER_EXPERIMENTS = ("observability", "maddpg-budget", "rmaddpg-budget")
@@ -55,8 +57,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def settings_of(args: argparse.Namespace) -> Settings:
-    """The quick or default settings, with any setting given on the command line replaced."""
-    base = QUICK_SETTINGS if args.quick else DEFAULT_SETTINGS
+    """The quick or the experiment's settings, with any setting given on the command line replaced; the
+    experiments of :data:`ORIGINAL_REWARD_EXPERIMENTS` default to the authors' reward."""
+    base = QUICK_SETTINGS if args.quick else EXPERIMENT_SETTINGS.get(args.experiment, DEFAULT_SETTINGS)
+    if args.experiment in ORIGINAL_REWARD_EXPERIMENTS:
+        base = Settings(**{**base.__dict__, "reward": "original"})
     given = {
         "episodes": args.episodes,
         "batch_size": args.batch_size,

@@ -1,10 +1,10 @@
 """The paper's experiments as lists of runs, one training run per (configuration, seed), and the sweep.
 
-A run trains one model with SB3's ``learn()``; SB3's CSV logger writes its curve (``progress.csv``:
-``rollout/team_dist`` etc. are the algorithm's means over the last 100 episodes of each episode's
-per-step mean, the paper's measure), then a deterministic evaluation on fresh episodes is added and
-``result.json`` is written, atomically and last. A run whose ``result.json`` exists is finished, so a killed
-sweep resumes where it stopped. Runs shared by several experiments (R-MADDPG at 20 messages appears in
+A run trains one model with SB3's ``learn()`` in resumable chunks (:mod:`benchmarks.paper.training`);
+SB3's CSV logger writes its curve (``rollout/team_dist`` etc. are the algorithm's means over the last 100
+episodes of each episode's per-step mean, the paper's measure), then the paired evaluation
+(:mod:`benchmarks.paper.evaluation`) is added and ``result.json`` is written, atomically and last.
+Runs shared by several experiments (R-MADDPG at 20 messages appears in
 three) live in one directory keyed by their configuration and are trained once.
 
 Runs go to ``<out>/paper/raw/<settings tag>/<configuration>/seed<k>/``: the tag names the training
@@ -13,31 +13,21 @@ settings, so runs made with other settings never count as finished ones.
 
 import json
 import platform
-import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import stable_baselines3
 import torch as th
-from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 import sb3_rmaddpg
+from benchmarks.paper.authors_bug import inject_observation_shift
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
-from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.common.utils import write_atomically
 
 MAX_STEPS = 100
-#: Seed offset of the evaluation episodes, so that no run is evaluated on its training episodes.
-EVAL_SEED_OFFSET = 1_000_000
-EVAL_EPISODES = 100
-#: Per-step team distance and difference (episode means), messages per episode and the episode's return.
-MEASURES = ("team_dist", "team_diff", "messages_sent_last", "reward")
 
 
 @dataclass(frozen=True)
@@ -67,6 +57,8 @@ BUFFERS: dict[str, dict[str, Any]] = {
     "stored": {"sequence_length": 25, "hidden_state": "stored"},
     "zero": {"sequence_length": 25, "hidden_state": "zero"},
     "burn-in": {"sequence_length": 25, "hidden_state": "stored", "burn_in": 10},
+    # The authors' replay: single steps whose recurrent state is the one stored at acting time.
+    "single-stored": {"sequence_length": 1, "hidden_state": "stored"},
 }
 
 #: What the paper (Section 5.1) and the authors' code used; recorded next to ours in every config.
@@ -95,6 +87,7 @@ class Settings:
     :param n_envs: envs stepped together; ``n_envs`` episodes end between two trainings
     :param updates_per_episode: gradient steps per collected episode (the paper: 1)
     :param learning_starts_episodes: episodes collected before the first update
+    :param checkpoint_episodes: episodes between two checkpoints of a run
     :param reward: the env's reward: ``"paper"`` (the paper's equation, whose sum for two agents is
         ``2 max(d_0, d_1)``, so the nearer agent's moves cost nothing) or ``"original"`` (the authors' code:
         squared distances plus twice the difference, which pays the nearer agent to wait)
@@ -106,6 +99,8 @@ class Settings:
     updates_per_episode: float = 1.0
     learning_starts_episodes: int = 256
     reward: str = "paper"
+    #: Episodes between two checkpoints (not in :attr:`tag`: a resumed run ends as an uninterrupted one).
+    checkpoint_episodes: int = 320
 
     @property
     def tag(self) -> str:
@@ -144,6 +139,10 @@ DEFAULT_SETTINGS = Settings(
 )
 #: A smoke run: two batches of 16 episodes, 16 updates after the second.
 QUICK_SETTINGS = Settings(episodes=32, batch_size=8, learning_starts_episodes=16)
+#: The decisive run of issue 13: the paper's ratio of one update per episode, batches of 64 episodes.
+DECISIVE_SETTINGS = Settings(
+    episodes=6400, batch_size=64, updates_per_episode=1.0, learning_starts_episodes=64, reward="original"
+)
 
 
 @dataclass(frozen=True)
@@ -155,11 +154,16 @@ class RunSpec:
     comm_budget: int
     seed: int
     buffer: str = "episodes"
+    #: Store agents 1..n-1's next observation as their observation (:mod:`benchmarks.paper.authors_bug`).
+    authors_bug: bool = False
+    n_agents: int = 2
 
     @property
     def config_key(self) -> str:
         """The configuration without the seed, e.g. ``partial-b20-rmaddpg``."""
         suffix = "" if self.buffer == "episodes" else f"-{self.buffer}"
+        suffix += "-authorsbug" if self.authors_bug else ""
+        suffix += "" if self.n_agents == 2 else f"-n{self.n_agents}"
         return f"{self.observability}-b{self.comm_budget}-{self.arch}{suffix}"
 
     def directory(self, root: Path, settings: Settings) -> Path:
@@ -174,9 +178,19 @@ class Config:
     observability: str
     comm_budget: int
     buffer: str = "episodes"
+    authors_bug: bool = False
+    n_agents: int = 2
 
     def run(self, seed: int) -> RunSpec:
-        return RunSpec(self.arch, self.observability, self.comm_budget, seed, self.buffer)
+        return RunSpec(
+            self.arch,
+            self.observability,
+            self.comm_budget,
+            seed,
+            self.buffer,
+            self.authors_bug,
+            self.n_agents,
+        )
 
     def finished(self, root: Path, settings: Settings) -> list[Path]:
         """Directories of this configuration's finished runs, whatever their seeds."""
@@ -196,8 +210,30 @@ EXPERIMENTS: dict[str, list[Config]] = {
     "maddpg-budget": [Config("maddpg", "partial", b) for b in (20, 50, 100, 200)]
     + [Config("rmaddpg", "partial", 20)],
     "rmaddpg-budget": [Config("rmaddpg", "partial", b) for b in (0, 2, 4, 10, 20, 50, 100)],
-    "buffer": [Config("rmaddpg", "partial", 20, buffer) for buffer in BUFFERS],
+    "buffer": [Config("rmaddpg", "partial", 20, buffer) for buffer in BUFFERS if buffer != "single-stored"],
+    # The paper's four learners with and without the authors' observation shift; the recurrent critics
+    # also with the authors' single-step stored-state replay.
+    "authors-bug": [
+        Config(arch, observability, 20, buffer, bug)
+        for bug in (True, False)
+        for observability in ("partial", "full")
+        for arch, buffer in [
+            ("maddpg", "episodes"),
+            ("actor", "episodes"),
+            ("critic", "episodes"),
+            ("critic", "single-stored"),
+            ("rmaddpg", "episodes"),
+            ("rmaddpg", "single-stored"),
+        ]
+    ],
+    "decisive": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")]
+    + [Config("maddpg", "full", 20)],
+    "n-agents": [Config(arch, "partial", 20, n_agents=n) for n in (3, 4) for arch in ("maddpg", "critic")],
 }
+#: Experiments run with the authors' reward (their code's, not the paper's equation), and their settings
+#: where they are not :data:`DEFAULT_SETTINGS`.
+ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "n-agents")
+EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS}
 #: The trained model whose episodes the examples figure shows (the paper's Figure 5: 50 messages).
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 
@@ -216,6 +252,7 @@ def make_env(spec: RunSpec, settings: Settings, n_envs: int, seed: int) -> VecEn
         comm_budget=spec.comm_budget,
         max_steps=MAX_STEPS,
         reward=settings.reward,
+        n_agents=spec.n_agents,
     )
     stack = ARCHITECTURES[spec.arch].frame_stack
     return VecFrameStack(env, stack) if stack > 1 else env
@@ -233,45 +270,14 @@ def algorithm_kwargs(spec: RunSpec, settings: Settings) -> dict[str, Any]:
 def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
     """The run's learner on its training envs, seeded with the run's seed."""
     arch = ARCHITECTURES[spec.arch]
-    return RecurrentMADDPG(
+    model = RecurrentMADDPG(
         arch.policy,
         make_env(spec, settings, settings.n_envs, seed=spec.seed),
         policy_kwargs=arch.policy_kwargs,
         seed=spec.seed,
         **algorithm_kwargs(spec, settings),
     )
-
-
-def evaluate(
-    model: RecurrentMADDPG, spec: RunSpec, settings: Settings, episodes: int = EVAL_EPISODES
-) -> dict[str, float]:
-    """Per-step team distance and difference of the greedy policy on fresh episodes, and messages sent.
-
-    The training curves (the paper's measure) follow the exploring Gumbel-softmax policy; this shows what
-    the argmax policy that would be deployed does. All episodes run side by side in one batched env.
-    """
-    env = make_env(spec, settings, episodes, seed=EVAL_SEED_OFFSET + spec.seed)
-    metrics = evaluate_metrics(model, env, n_eval_episodes=episodes, deterministic=True)
-    return {f"eval_{key}": float(metrics[key].mean()) for key in MEASURES}
-
-
-class StraightToGoal:
-    """A scripted team: every agent steps along its larger gap to the goal and never communicates.
-
-    Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
-    ``2 max(d_0, d_1)``, which no waiting lowers) and needs neither memory nor messages: a learner that
-    matches it has learned all that reward asks for, whatever it observes. Under the original reward the
-    nearer agent should wait, which this team does not.
-    """
-
-    def predict(
-        self, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
-    ) -> tuple[np.ndarray, None]:
-        gap = observation[..., 2:4] - observation[..., 0:2]
-        axis = np.abs(gap).argmax(axis=-1)
-        forward = np.take_along_axis(gap, axis[..., None], axis=-1)[..., 0] > 0
-        physical = np.where(axis == 0, np.where(forward, 1, 2), np.where(forward, 3, 4))
-        return np.stack([physical, np.zeros_like(physical)], axis=-1), None
+    return inject_observation_shift(model) if spec.authors_bug else model
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
@@ -294,7 +300,7 @@ def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:
             "comm_budget": spec.comm_budget,
             "max_steps": MAX_STEPS,
             "reward": settings.reward,
-            "n_agents": 2,
+            "n_agents": spec.n_agents,
         },
         "settings": asdict(settings),
         "algorithm_kwargs": algorithm_kwargs(spec, settings),
@@ -308,76 +314,8 @@ def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:
     }
 
 
-def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
-    """Train one run and write its config, curve, model and result; return the result.
-
-    Worker processes start with one torch thread: the small networks gain nothing from more, and
-    intra-op threads spin badly on a shared machine.
-    """
-    th.set_num_threads(1)
-    directory = spec.directory(root, settings)
-    directory.mkdir(parents=True, exist_ok=True)
-    config = run_config(spec, settings)
-    write_json(directory / "config.json", config)
-    wall, cpu = time.perf_counter(), time.process_time()
-    model = make_model(spec, settings)
-    model.set_logger(configure(str(directory), ["csv"]))
-    # One log row per batch of episodes: every env ends an episode in the same step.
-    model.learn(settings.episodes * MAX_STEPS, log_interval=settings.n_envs)
-    train_wall, train_cpu = time.perf_counter() - wall, time.process_time() - cpu
-    model.logger.close()
-    model.save(directory / "model.zip")
-    buffers = model.ep_metric_buffer
-    result = {
-        **config,
-        "episodes_trained": model._episode_num,
-        "timesteps": model.num_timesteps,
-        "n_updates": model._n_updates,
-        # The paper's measure: per-step means of each of the last 100 training episodes, averaged.
-        **{key: float(np.mean(buffers[key])) for key in ("team_dist", "team_diff", "messages_sent_last")},
-        "reward": float(np.mean([info["r"] for info in model.ep_info_buffer])),
-        **evaluate(model, spec, settings),
-        "train_wall_clock_s": train_wall,
-        "train_cpu_s": train_cpu,
-        "wall_clock_s": time.perf_counter() - wall,
-    }
-    write_json(directory / "result.json", result)
-    return result
-
-
-def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
-    """A run is finished once its ``result.json``, written last and atomically, exists."""
-    return (spec.directory(root, settings) / "result.json").is_file()
-
-
 def runs_of(experiments: Iterable[str], seeds: int) -> list[RunSpec]:
     """The distinct runs of ``experiments``, seed by seed, so that a sweep cut short holds complete
     comparisons over its first seeds rather than every seed of its first configurations."""
     configs = list(dict.fromkeys(config for name in experiments for config in EXPERIMENTS[name]))
     return [config.run(seed) for seed in range(seeds) for config in configs]
-
-
-def sweep(runs: list[RunSpec], settings: Settings, root: Path, jobs: int = 1) -> None:
-    """Train every unfinished run of ``runs``, ``jobs`` at a time in spawned processes.
-
-    ``jobs=1`` trains in this process, which saves a worker's start-up (importing torch) per sweep.
-    """
-    todo = [spec for spec in runs if not is_finished(spec, settings, root)]
-    print(f"{len(runs) - len(todo)} of {len(runs)} runs already finished; training {len(todo)}", flush=True)
-
-    def report(spec: RunSpec, result: dict[str, Any]) -> None:
-        print(
-            f"done {spec.config_key} seed {spec.seed}: team_dist {result['team_dist']:.3f} "
-            f"team_diff {result['team_diff']:.3f} messages {result['messages_sent_last']:.1f} "
-            f"({result['wall_clock_s']:.0f} s)",
-            flush=True,
-        )
-
-    if jobs == 1:
-        for spec in todo:
-            report(spec, train_run(spec, settings, root))
-        return
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(train_run, spec, settings, root): spec for spec in todo}
-        for future in as_completed(futures):
-            report(futures[future], future.result())

@@ -1,0 +1,75 @@
+"""Scripted teams for the arrival task: reference rows that any learner's return can be read against.
+
+Both act on batched observations ``(..., n_agents, obs_dim)`` in the layout of
+:meth:`~sb3_rmaddpg.envs.arrival.ArrivalCore.observe` (``[own x, own y, goal x, goal y, one (x, y) slot per
+teammate, budget]``), through the recurrent ``predict`` that SB3's evaluation and
+:func:`~sb3_rmaddpg.common.evaluation.evaluate_metrics` call, and never communicate.
+"""
+
+from typing import Any
+
+import numpy as np
+
+from sb3_rmaddpg.envs.arrival import NO_MESSAGE, STEP_SIZE
+
+
+def toward_goal(observation: np.ndarray) -> np.ndarray:
+    """The physical action that steps along each agent's larger gap to the goal (1 +x, 2 -x, 3 +y, 4 -y)."""
+    gap = observation[..., 2:4] - observation[..., 0:2]
+    axis = np.abs(gap).argmax(axis=-1)
+    forward = np.take_along_axis(gap, axis[..., None], axis=-1)[..., 0] > 0
+    return np.where(axis == 0, np.where(forward, 1, 2), np.where(forward, 3, 4))
+
+
+def silent(physical: np.ndarray) -> np.ndarray:
+    """``[physical, verbal]`` actions with every verbal action silent."""
+    return np.stack([physical, np.zeros_like(physical)], axis=-1)
+
+
+class StraightToGoal:
+    """Every agent steps along its larger gap to the goal: needs neither memory nor messages.
+
+    Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
+    ``2 max(d_0, d_1)``, which no waiting lowers). Under the authors' reward the nearer agent should wait,
+    which this team does not.
+    """
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        return silent(toward_goal(np.asarray(observation))), None
+
+
+class WaitForTeammate:
+    """The authors' reward's myopic rule with full information: an agent steps toward the goal unless the
+    step costs the team more than it saves. Needs ``observability="full"`` (teammates' positions).
+
+    Under that reward (``sum_i d_i^2 + 2 sum_{i<j} |d_i - d_j|``) a step of length s toward the goal changes
+    the team cost by about ``-2 s d_i + 2 s (n_farther - n_nearer)``, so agent i moves when its distance
+    exceeds the number of teammates farther than it minus those nearer: with two agents the farther one
+    always moves and the nearer one waits while it is within 1 of the goal. Teammates within half a step
+    count as level, so agents level with each other move together.
+    """
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        observation = np.asarray(observation)
+        teammates = observation[..., 4:-1].reshape(*observation.shape[:-1], -1, 2)
+        if (teammates == NO_MESSAGE).all(axis=-1).any():
+            raise ValueError("WaitForTeammate needs full observation: a teammate's position slot is empty")
+        goal = observation[..., None, 2:4]
+        own = np.linalg.norm(observation[..., 0:2] - observation[..., 2:4], axis=-1)
+        others = np.linalg.norm(teammates - goal, axis=-1)
+        margin = others - own[..., None]
+        balance = (margin > STEP_SIZE / 2).sum(-1) - (margin < -STEP_SIZE / 2).sum(-1)
+        physical = np.where(own + STEP_SIZE / 2 > balance, toward_goal(observation), 0)
+        return silent(physical), None
