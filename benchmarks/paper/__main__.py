@@ -73,9 +73,6 @@ def settings_of(args: argparse.Namespace) -> Settings:
 
 
 def main(argv: list[str] | None = None) -> None:
-    # Plotting pulls in matplotlib, which the training workers never need.
-    from benchmarks.paper.plots import example_model, plot_examples, write_report
-
     args = parse_args(argv)
     settings = settings_of(args)
     root = args.out / ("paper-quick" if args.quick else "paper")
@@ -89,6 +86,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.experiment in ("examples", "all") and EXAMPLES_CONFIG.run(0) not in runs:
         runs.append(EXAMPLES_CONFIG.run(0))
     sweep(runs, settings, root, args.jobs)
+    # Plotting pulls in matplotlib, which the training workers never need.
+    from benchmarks.paper.plots import example_model, plot_examples, write_report
+
     if args.experiment in ("examples", "all"):
         plot_examples(example_model(root, settings), root / "examples.png")
     print(f"wrote {write_report(root, settings)}")

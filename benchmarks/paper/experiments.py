@@ -215,16 +215,16 @@ EXPERIMENTS: dict[str, list[Config]] = {
     # also with the authors' single-step stored-state replay.
     "authors-bug": [
         Config(arch, observability, 20, buffer, bug)
-        for bug in (True, False)
         for observability in ("partial", "full")
         for arch, buffer in [
             ("maddpg", "episodes"),
-            ("actor", "episodes"),
-            ("critic", "episodes"),
             ("critic", "single-stored"),
-            ("rmaddpg", "episodes"),
+            ("actor", "episodes"),
             ("rmaddpg", "single-stored"),
+            ("critic", "episodes"),
+            ("rmaddpg", "episodes"),
         ]
+        for bug in (True, False)
     ],
     "decisive": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")]
     + [Config("maddpg", "full", 20)],
