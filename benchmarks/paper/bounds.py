@@ -123,7 +123,7 @@ class RadialModel:
         return float(self.start @ value @ self.start) / self.steps
 
     def occupancy(self, paths: np.ndarray) -> np.ndarray:
-        """``(steps + 1, n_cells)``: where one agent is at each step, from its paths ``(steps + 1, n_cells)``."""
+        """``(steps + 1, n_cells)``: where one agent is at each step, from its paths (one per start)."""
         return np.stack([np.bincount(row, self.start, self.n_cells) for row in paths])
 
     def memoryless_occupancy(self, toward: np.ndarray) -> np.ndarray:

@@ -18,9 +18,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import stable_baselines3
 import torch as th
-from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStack
 
 import sb3_rmaddpg
 from benchmarks.paper.authors_bug import inject_observation_shift
@@ -238,6 +239,21 @@ EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS}
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 
 
+class SquaredDistanceInfo(VecEnvWrapper):
+    """Adds ``sq_dist`` (the sum over agents of d_i^2, the authors' "team distance") to every step's info,
+    so the training curves can be drawn in the authors' units as well as the paper's."""
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for k, info in enumerate(infos):
+            frame = info["terminal_observation"] if dones[k] else obs[k]
+            info["sq_dist"] = float(((frame[:, 0:2] - frame[:, 2:4]) ** 2).sum())
+        return obs, rewards, dones, infos
+
+
 def make_env(spec: RunSpec, settings: Settings, n_envs: int, seed: int) -> VecEnv:
     """The batched arrival env of a run, frame-stacked where its architecture says.
 
@@ -245,14 +261,16 @@ def make_env(spec: RunSpec, settings: Settings, n_envs: int, seed: int) -> VecEn
     gives the same arrays as SuperSuit's ``frame_stack_v1`` on the PettingZoo view (tests/test_paper.py
     checks it) at a third of the collection cost, because it needs no Python env per copy.
     """
-    env = make_arrival_vec_env(
-        n_envs,
-        seed=seed,
-        observability=spec.observability,
-        comm_budget=spec.comm_budget,
-        max_steps=MAX_STEPS,
-        reward=settings.reward,
-        n_agents=spec.n_agents,
+    env = SquaredDistanceInfo(
+        make_arrival_vec_env(
+            n_envs,
+            seed=seed,
+            observability=spec.observability,
+            comm_budget=spec.comm_budget,
+            max_steps=MAX_STEPS,
+            reward=settings.reward,
+            n_agents=spec.n_agents,
+        )
     )
     stack = ARCHITECTURES[spec.arch].frame_stack
     return VecFrameStack(env, stack) if stack > 1 else env
