@@ -8,9 +8,12 @@ import numpy as np
 import pandas as pd
 import pytest
 import supersuit as ss
+import torch as th
 
+from benchmarks.paper import training
 from benchmarks.paper.__main__ import main
-from benchmarks.paper.experiments import EXPERIMENTS, QUICK_SETTINGS, RunSpec, make_env
+from benchmarks.paper.experiments import EXPERIMENTS, QUICK_SETTINGS, RunSpec, Settings, make_env, make_model
+from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -33,7 +36,10 @@ def test_quick_sweep_writes_results_and_resumes(tmp_path, capsys):
         assert result["episodes_trained"] == QUICK_SETTINGS.episodes
         assert result["n_updates"] > 0
         assert 0.0 < result["team_dist"] < 6.0 and 0.0 <= result["team_diff"] < 3.0
-        assert 0.0 < result["eval_team_dist"] < 10.0 and 0.0 <= result["eval_team_diff"] < 10.0
+        assert 0.0 < result["greedy_team_dist"] < 10.0 and 0.0 <= result["greedy_team_diff"] < 10.0
+        assert result["greedy_return"] < 0.0 and result["sampled_return"] < 0.0
+        assert len(np.load(directory / "eval-returns.npz")["greedy"]) == QUICK_SETTINGS.eval_episodes
+        assert not (directory / "checkpoint").exists()  # dropped once the run is finished
         assert 0.0 <= result["messages_sent_last"] <= config.comm_budget
         assert result["reward"] < 0.0 and result["wall_clock_s"] > 0.0
         assert result["paper_settings"]["batch_size"] == 256
@@ -43,9 +49,10 @@ def test_quick_sweep_writes_results_and_resumes(tmp_path, capsys):
         results[config.key] = (directory / "result.json").stat().st_mtime_ns
     check_png(root / "maddpg-budget.png")
     table = (root / "results.md").read_text()
-    assert "| MADDPG, 200 messages (partial) | 1 (0) |" in table
-    assert "| R-MADDPG, 20 messages (partial) | 1 (0) |" in table
-    assert "not run" in table  # the experiments not asked for are listed, not invented
+    assert "| partial, maddpg, 200 messages | 1 (0) |" in table
+    assert "| partial, rmaddpg, 20 messages | 1 (0) |" in table
+    assert "| *straight to the goal (scripted, partial)* | - |" in table
+    assert "No run finished under these settings." in table  # experiments not asked for are not invented
 
     capsys.readouterr()
     main(args)
@@ -82,3 +89,86 @@ def test_batched_frame_stack_equals_supersuit(observability):
             terminal = infos[0]["terminal_observation"]
             assert np.array_equal(terminal, np.stack([reference[a] for a in stacked.possible_agents]))
             reference, _ = stacked.reset()
+
+
+def test_quick_authors_bug_experiment(tmp_path):
+    """The authors' observation shift on and off for the four learners (and the authors' single-step
+    stored-state replay), partial and full, under the authors' reward; drawn in their units and ours."""
+    main(["authors-bug", "--quick", "--seeds", "1", "--out", str(tmp_path), "--jobs", "2"])
+    root = tmp_path / "paper-quick" / "original-reward"
+    settings = Settings(**{**QUICK_SETTINGS.__dict__, "reward": "original"})
+    configs = EXPERIMENTS["authors-bug"]
+    assert len(configs) == 24 and sum(config.authors_bug for config in configs) == 12
+    for config in configs:
+        directory = config.run(0).directory(root, settings)
+        result = json.loads((directory / "result.json").read_text())
+        assert result["run"]["authors_bug"] == config.authors_bug
+        assert result["env"]["reward"] == "original"
+        assert result["algorithm_kwargs"].get("sequence_length") == (
+            1 if config.buffer == "single-stored" else None
+        )
+        curve = pd.read_csv(directory / "progress.csv")
+        assert np.isfinite(curve["rollout/sq_dist"]).all()  # the authors' units
+    check_png(root / "authors-bug.png")
+    table = (root / "results.md").read_text()
+    assert "| partial, maddpg, 20 messages, authors' bug | 1 (0) |" in table
+    assert "| full, critic, 20 messages, replay single-stored | 1 (0) |" in table
+    assert "| *radial model (1 cells per step): full* |" in table
+
+
+def test_observation_shift_stores_the_next_observation_for_later_agents():
+    """Agent 0 stores (o_t, o_{t+1}); agent 1 stores (o_{t+1}, o_{t+1}), as the authors' train.py:241."""
+    model = make_model(RunSpec("maddpg", "partial", 20, 0, authors_bug=True), QUICK_SETTINGS)
+    model.learn(200)
+    buffer = model.replay_buffer
+    width = buffer.observations.shape[-1] // 2
+    obs, next_obs = buffer.observations[:2], buffer.next_observations[:2]
+    assert np.array_equal(obs[..., width:], next_obs[..., width:])
+    assert np.array_equal(obs[1, :, :width], next_obs[0, :, :width])  # agent 0: o_{t+1} is the next row's o
+    assert not np.array_equal(obs[..., :width], next_obs[..., :width])
+
+
+def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
+    """A run killed after its first checkpoint, with the next chunk's log already written, resumes from
+    that checkpoint and ends with the same curve, weights and evaluation as a run never stopped."""
+    settings = Settings(
+        episodes=24,
+        batch_size=4,
+        n_envs=8,
+        learning_starts_episodes=8,
+        checkpoint_episodes=8,
+        eval_episodes=20,
+    )
+    spec = RunSpec("critic", "partial", 20, 0, buffer="single-stored", authors_bug=True)
+    whole = training.train_run(spec, settings, tmp_path / "whole")
+
+    real_save = training.save_checkpoint
+
+    def killed_at_second_checkpoint(model, directory, progress):
+        if progress["chunks"] == 2:
+            raise KeyboardInterrupt("killed")
+        real_save(model, directory, progress)
+
+    monkeypatch.setattr(training, "save_checkpoint", killed_at_second_checkpoint)
+    with pytest.raises(KeyboardInterrupt):
+        training.train_run(spec, settings, tmp_path / "killed")
+    directory = spec.directory(tmp_path / "killed", settings)
+    assert (directory / "log" / "0001.csv").is_file() and not (directory / "result.json").exists()
+    monkeypatch.setattr(training, "save_checkpoint", real_save)
+    resumed = training.train_run(spec, settings, tmp_path / "killed")
+
+    assert resumed["sessions"] == 2 and whole["sessions"] == 1
+    assert resumed["greedy_return"] == whole["greedy_return"]
+    assert resumed["sampled_return"] == whole["sampled_return"]
+    curves = [
+        pd.read_csv(spec.directory(root, settings) / "progress.csv")
+        for root in (tmp_path / "whole", tmp_path / "killed")
+    ]
+    columns = [c for c in curves[0].columns if not c.startswith("time/") or c == "time/episodes"]
+    pd.testing.assert_frame_equal(curves[0][columns], curves[1][columns])
+    models = [
+        RecurrentMADDPG.load(spec.directory(root, settings) / "model.zip")
+        for root in (tmp_path / "whole", tmp_path / "killed")
+    ]
+    for a, b in zip(models[0].policy.state_dict().values(), models[1].policy.state_dict().values()):
+        assert th.equal(a, b)

@@ -102,6 +102,8 @@ class Settings:
     reward: str = "paper"
     #: Episodes between two checkpoints (not in :attr:`tag`: a resumed run ends as an uninterrupted one).
     checkpoint_episodes: int = 320
+    #: Paired evaluation episodes per policy and mode (:mod:`benchmarks.paper.evaluation`).
+    eval_episodes: int = 1000
 
     @property
     def tag(self) -> str:
@@ -110,6 +112,7 @@ class Settings:
             f"ep{self.episodes}-bs{self.batch_size}-n{self.n_envs}-"
             f"upe{self.updates_per_episode:g}-ls{self.learning_starts_episodes}"
             + ("" if self.reward == "paper" else f"-{self.reward}")
+            + ("" if self.eval_episodes == 1000 else f"-e{self.eval_episodes}")
         )
 
     def algorithm_kwargs(self) -> dict[str, Any]:
@@ -138,8 +141,10 @@ class Settings:
 DEFAULT_SETTINGS = Settings(
     episodes=1600, batch_size=16, updates_per_episode=0.5, learning_starts_episodes=64
 )
-#: A smoke run: two batches of 16 episodes, 16 updates after the second.
-QUICK_SETTINGS = Settings(episodes=32, batch_size=8, learning_starts_episodes=16)
+#: A smoke run: two batches of 8 episodes, a checkpoint after each, 8 updates after the second.
+QUICK_SETTINGS = Settings(
+    episodes=16, batch_size=4, n_envs=8, learning_starts_episodes=8, checkpoint_episodes=8, eval_episodes=20
+)
 #: The decisive run of issue 13: the paper's ratio of one update per episode, batches of 64 episodes.
 DECISIVE_SETTINGS = Settings(
     episodes=6400, batch_size=64, updates_per_episode=1.0, learning_starts_episodes=64, reward="original"

@@ -23,14 +23,11 @@ from benchmarks.paper.experiments import (
     EXPERIMENTS,
     PAPER_SETTINGS,
     Config,
-    RunSpec,
     Settings,
-    StraightToGoal,
-    evaluate,
-    make_env,
 )
+from benchmarks.paper.tables import return_table
 from sb3_rmaddpg import RecurrentMADDPG
-from sb3_rmaddpg.demo import RandomTeam, draw_episode, record_episode
+from sb3_rmaddpg.demo import draw_episode, record_episode
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
 
 #: progress.csv columns that the figures plot, and their names in the loaded frame.
@@ -38,7 +35,10 @@ CURVE_COLUMNS = {
     "time/episodes": "episodes",
     "rollout/team_dist": "team_dist",
     "rollout/team_diff": "team_diff",
+    "rollout/sq_dist": "sq_dist",
 }
+#: Experiments drawn in the authors' units beside ours, with the return-first table.
+UNIT_EXPERIMENTS = ("authors-bug", "decisive", "n-agents")
 MEASURE_TITLES = {"team_dist": "team distance per step", "team_diff": "difference per step"}
 #: Seeds of the example episodes: three starts of the evaluation range, fixed so the figure is reproducible.
 EXAMPLE_SEEDS = (1_000_001, 1_000_002, 1_000_003)
@@ -64,7 +64,7 @@ def load_results(root: Path, settings: Settings) -> pd.DataFrame:
 def load_curves(root: Path, settings: Settings, configs: Sequence[Config]) -> pd.DataFrame:
     """The curves of the finished runs of ``configs``, in long format with ``config_key`` and ``seed``."""
     frames = [
-        pd.read_csv(directory / "progress.csv", usecols=list(CURVE_COLUMNS))
+        pd.read_csv(directory / "progress.csv", usecols=lambda column: column in CURVE_COLUMNS)
         .rename(columns=CURVE_COLUMNS)
         .assign(config_key=config.key, seed=directory.name)
         for config in configs
@@ -209,28 +209,61 @@ def settings_table(settings: Settings) -> str:
     return "\n".join(lines)
 
 
-def reference_table(settings: Settings) -> str:
-    """The greedy measures of a random and a scripted team on the learners' evaluation episodes (seed 0,
-    partial observation, 20 messages), as the bounds that the learners' numbers sit between."""
-    spec = RunSpec("maddpg", "partial", 20, seed=0)
-    teams = {
-        "random team": RandomTeam(make_env(spec, settings, 1, 0).action_space, seed=0),
-        "scripted: straight to the goal, silent": StraightToGoal(),
-    }
-    lines = [
-        "| reference team | greedy: distance | greedy: difference | greedy: messages |",
-        "|---|---|---|---|",
-    ]
-    for label, team in teams.items():
-        metrics = evaluate(team, spec, settings)
-        lines.append(
-            f"| {label} | {metrics['eval_team_dist']:.3f} | {metrics['eval_team_diff']:.3f} "
-            f"| {metrics['eval_messages_sent_last']:.3f} |"
-        )
-    return "\n".join(lines)
+#: Curve colours of the authors-bug figure, by architecture and replay.
+REPLAY_COLOURS = {
+    ("critic", "single-stored"): "tab:cyan",
+    ("rmaddpg", "single-stored"): "tab:olive",
+}
+#: The authors' units (rewards, their plots) and ours (costs): column, curve key and sign.
+UNIT_PANELS = (
+    ("authors' units: team distance -Σd²", "sq_dist", -1.0),
+    ("authors' units: difference -2|Δd|", "team_diff", -2.0),
+    ("ours: team distance Σd (lower is better)", "team_dist", 1.0),
+    ("ours: difference |Δd| (lower is better)", "team_diff", 1.0),
+)
 
 
-def write_report(root: Path, settings: Settings) -> Path:
+def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
+    """The paper's layout (a row per observation setting, distance then difference) in the authors' units
+    (-Σd², -2|Δd| per step, as their figures) beside ours; the authors' bug solid, without it dashed."""
+    configs = EXPERIMENTS[experiment]
+    rows = [o for o in ("partial", "full") if any(c.observability == o for c in configs)]
+    fig, axes = plt.subplots(len(rows), 4, figsize=(22, 4.5 * len(rows)), squeeze=False)
+    for row, observability in zip(axes, rows):
+        for ax, (title, key, sign) in zip(row, UNIT_PANELS):
+            for config in (c for c in configs if c.observability == observability):
+                selected = curves[curves["config_key"] == config.key]
+                if not len(selected) or key not in selected or selected[key].isna().all():
+                    continue
+                colour = REPLAY_COLOURS.get((config.arch, config.buffer), ARCHITECTURES[config.arch].colour)
+                stats = (sign * selected[key]).groupby(selected["episodes"]).agg(["mean", "std", "count"])
+                label = config_label(config, "buffer" if config.buffer != "episodes" else experiment)
+                label += ", authors' bug" if config.authors_bug else ""
+                style = "-" if config.authors_bug or experiment != "authors-bug" else "--"
+                ax.plot(
+                    stats.index,
+                    stats["mean"],
+                    style,
+                    color=colour,
+                    label=f"{label} (n={stats['count'].max()})",
+                )
+                ax.fill_between(
+                    stats.index,
+                    stats["mean"] - stats["std"].fillna(0),
+                    stats["mean"] + stats["std"].fillna(0),
+                    color=colour,
+                    alpha=0.12,
+                )
+            ax.set(title=f"{title}, {observability}", xlabel="training episodes", ylabel="per step")
+            ax.grid(alpha=0.3)
+        if row[0].lines:
+            row[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_report(root: Path, settings: Settings, cells_per_step: int = 4) -> Path:
     """Draw the figure of every experiment with a finished run and write ``results.md`` for all of them
     (so a partial sweep reports what it has, and rows not run yet say so); return its path."""
     results = load_results(root, settings)
@@ -254,8 +287,6 @@ def write_report(root: Path, settings: Settings) -> Path:
         "",
         settings_table(settings),
         "",
-        reference_table(settings),
-        "",
     ]
     if len(results):
         sections += [
@@ -266,10 +297,19 @@ def write_report(root: Path, settings: Settings) -> Path:
     for experiment, configs in EXPERIMENTS.items():
         sections += [f"## {experiment}", ""]
         curves = load_curves(root, settings, configs)
-        if len(curves):
+        if not len(curves):
+            sections += ["No run finished under these settings.", ""]
+            continue
+        if experiment in UNIT_EXPERIMENTS:
+            plot_units(experiment, curves, root / f"{experiment}.png")
+        else:
             plot_experiment(experiment, curves, results, root / f"{experiment}.png")
-            sections += [f"![{experiment}]({experiment}.png)", ""]
-        sections += [results_table(experiment, results), ""]
+        sections += [f"![{experiment}]({experiment}.png)", ""]
+        ours = results[results["config_key"].isin([c.key for c in configs])]
+        if "result_format" in ours and (ours["result_format"] == 2).any():
+            sections += [return_table(configs, results, root, settings, cells_per_step), ""]
+        else:
+            sections += [results_table(experiment, results), ""]
     if (root / "examples.png").is_file():
         sections += ["## examples", "", "![examples](examples.png)", ""]
         if (root / "examples.gif").is_file():

@@ -182,7 +182,7 @@ def finish_run(
     curves = [pd.read_csv(path) for path in sorted((directory / "log").glob("*.csv"))]
     pd.concat(curves, ignore_index=True).to_csv(directory / "progress.csv", index=False)
     wall = time.perf_counter()
-    paired = evaluate_paired(model, lambda n, seed: make_env(spec, settings, n, seed))
+    paired = evaluate_paired(model, lambda n, seed: make_env(spec, settings, n, seed), settings.eval_episodes)
     save_returns(directory / "eval-returns.npz", paired)
     model.save(directory / "model.zip")
     buffers = model.ep_metric_buffer

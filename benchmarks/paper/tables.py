@@ -1,0 +1,151 @@
+"""The results tables: return first, its paired difference to walking straight, then what makes it up.
+
+Every learner and every reference team is evaluated on the same paired episodes
+(:mod:`benchmarks.paper.evaluation`), so *vs straight* is the mean per-episode difference of the learner's
+greedy return (averaged over its seeds) and the straight team's, with its standard error over episodes;
+*return* is the mean ± std over seeds. Measures are per step: ``Σd²`` the sum of squared distances to the
+goal, ``2|Δd|`` twice the difference (their sum is the authors' reward's cost), ``d_i`` each agent's
+distance. The radial model's bounds (:mod:`benchmarks.paper.bounds`) are in its own units (its steps
+close distance faster than the env's), as ``-100 x`` per-step cost.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.paper.bounds import LEVELS, RadialModel
+from benchmarks.paper.evaluation import evaluate_paired, paired_difference, summary
+from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
+from sb3_rmaddpg.demo import RandomTeam
+from sb3_rmaddpg.envs.scripted import StraightToGoal, WaitForTeammate
+
+COLUMNS = (
+    "| configuration | seeds | greedy return | vs straight (paired) | sampled return | Σd² | 2\\|Δd\\| "
+    "| d_0 | d_1 | messages | train / run |"
+)
+
+
+def reference_runs(settings: Settings, root: Path, n_agents: int = 2) -> dict[str, dict[str, np.ndarray]]:
+    """Greedy paired evaluation of the scripted and random teams (cached in ``root``)."""
+    path = root / f"references-{settings.reward}-n{n_agents}-e{settings.eval_episodes}.npz"
+    if path.is_file():
+        arrays = np.load(path)
+        labels = sorted({key.split("|")[0] for key in arrays})
+        return {
+            label: {k.split("|")[1]: arrays[k] for k in arrays if k.startswith(label + "|")}
+            for label in labels
+        }
+    teams = {
+        "straight to the goal (scripted, partial)": (StraightToGoal(), "partial"),
+        "wait for teammate (scripted, full information)": (WaitForTeammate(), "full"),
+    }
+    spec = RunSpec("maddpg", "partial", 20, seed=0, n_agents=n_agents)
+    teams["random team"] = (RandomTeam(make_env(spec, settings, 1, 0).action_space, seed=0), "partial")
+    out = {}
+    for label, (team, observability) in teams.items():
+        spec = RunSpec("maddpg", observability, 20, seed=0, n_agents=n_agents)
+        paired = evaluate_paired(
+            team, lambda n, seed, spec=spec: make_env(spec, settings, n, seed), settings.eval_episodes
+        )
+        out[label] = paired["greedy"]
+    np.savez_compressed(
+        path, **{f"{label}|{key}": v for label, arrays in out.items() for key, v in arrays.items()}
+    )
+    return out
+
+
+def radial_bounds(reward: str, root: Path, cells_per_step: int) -> dict[str, float]:
+    """The four levels' per-step costs in the radial model (cached in ``root/bounds.json``)."""
+    path = root / "bounds.json"
+    cache = json.loads(path.read_text()) if path.is_file() else {}
+    key = f"{reward}-cells{cells_per_step}"
+    if key not in cache:
+        cache[key] = RadialModel(reward, cells_per_step=cells_per_step).bounds()
+        path.write_text(json.dumps(cache, indent=2) + "\n")
+    return cache[key]
+
+
+def mean_std(values: pd.Series | None, scale: float = 1.0, digits: int = 3) -> str:
+    if values is None or values.count() == 0:
+        return "-"
+    if values.count() == 1:
+        return f"{values.mean() * scale:.{digits}f}"
+    return f"{values.mean() * scale:.{digits}f} ± {values.std() * scale:.{digits}f}"
+
+
+def config_name(config: Config) -> str:
+    parts = [config.observability, config.arch, f"{config.comm_budget} messages"]
+    if config.buffer != "episodes":
+        parts.append(f"replay {config.buffer}")
+    if config.authors_bug:
+        parts.append("authors' bug")
+    if config.n_agents != 2:
+        parts.append(f"{config.n_agents} agents")
+    return ", ".join(parts)
+
+
+def learner_row(config: Config, runs: pd.DataFrame, directories: list[Path], straight: np.ndarray) -> str:
+    if not len(runs):
+        return f"| {config_name(config)} | 0 | not run |||||||||"
+    returns = [
+        np.load(d / "eval-returns.npz")["greedy"] for d in directories if (d / "eval-returns.npz").is_file()
+    ]
+    paired = "-"
+    if returns and len(returns[0]) == len(straight):
+        mean, error = paired_difference(np.stack(returns), straight)
+        paired = f"{mean:+.1f} ± {error:.1f}"
+    column = runs.get
+    cells = [
+        config_name(config),
+        f"{len(runs)} ({', '.join(str(seed) for seed in sorted(runs['run.seed']))})",
+        mean_std(column("greedy_return"), digits=1),
+        paired,
+        mean_std(column("sampled_return"), digits=1),
+        *(mean_std(column(f"greedy_{key}")) for key in ("sq_dist", "diff2", "agent0_dist", "agent1_dist")),
+        mean_std(column("greedy_messages_sent"), digits=1),
+        f"{runs['train_wall_clock_s'].mean() / 60:.1f} min" if "train_wall_clock_s" in runs else "-",
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def reference_rows(references: dict[str, dict[str, np.ndarray]], straight: np.ndarray) -> list[str]:
+    lines = []
+    for label, arrays in references.items():
+        means = summary({"greedy": arrays})
+        mean, error = paired_difference(arrays["return"], straight)
+        lines.append(
+            f"| *{label}* | - | {means['greedy_return']:.1f} | {mean:+.1f} ± {error:.1f} | - "
+            f"| {means['greedy_sq_dist']:.3f} | {means['greedy_diff2']:.3f} "
+            f"| {means['greedy_agent0_dist']:.3f} | {means['greedy_agent1_dist']:.3f} "
+            f"| {means['greedy_messages_sent']:.1f} | - |"
+        )
+    return lines
+
+
+def bound_rows(bounds: dict[str, float], cells_per_step: int) -> list[str]:
+    return [
+        f"| *radial model ({cells_per_step} cells per step): {level}* | - | {-100 * bounds[level]:.1f} "
+        f"| {100 * (bounds['straight'] - bounds[level]):+.1f} (model) |||||||| "
+        for level in LEVELS
+    ]
+
+
+def return_table(
+    configs: list[Config], results: pd.DataFrame, root: Path, settings: Settings, cells_per_step: int
+) -> str:
+    """The Markdown table of ``configs``' finished runs, then reference teams and (2 agents) the bounds."""
+    n_agents = configs[0].n_agents if configs else 2
+    references = reference_runs(settings, root, n_agents)
+    straight = references["straight to the goal (scripted, partial)"]["return"]
+    lines = [COLUMNS, "|" + "---|" * 11]
+    for config in configs:
+        runs = results[results["config_key"] == config.key] if len(results) else results
+        if "result_format" in runs:
+            runs = runs[runs["result_format"] == 2]
+        lines.append(learner_row(config, runs, config.finished(root, settings), straight))
+    lines += reference_rows(references, straight)
+    if n_agents == 2:
+        lines += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
+    return "\n".join(lines)
