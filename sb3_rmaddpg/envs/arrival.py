@@ -130,8 +130,9 @@ class ArrivalCore:
         ``"full"`` (always seen); the budget is spent the same way in both
     :param comm_budget: messages the team may send per episode, 0 for none, None for unlimited
     :param max_steps: episode length; episodes are truncated, never terminated
-    :param reward: ``"paper"`` (Euclidean, as in the paper's equation) or ``"original"`` (the authors' code:
-        squared distances to the goal plus twice the pairwise term)
+    :param reward: ``"paper"`` (Euclidean, as in the paper's equation) or ``"original"`` (the authors' code,
+        ``rewards.py:41``: squared distances to the goal plus twice the pairwise term; each of their agents
+        receives the sum of both agents' rewards, twice this)
     """
 
     def __init__(
