@@ -9,10 +9,18 @@
 * ``buffer``: R-MADDPG replaying whole episodes, or 25-step sequences from stored or zero states, or
   from stored states with a 10-step burn-in;
 * ``examples``: greedy episodes of R-MADDPG trained with 50 messages, messages marked -- Figure 5;
-* ``all``: the three experiments of the paper, then its examples; ``report``: redraw only.
+* ``authors-bug``: the four learners with and without the authors' observation shift, authors' reward;
+* ``decisive``: the four learners (partial) and a full-observation MADDPG, authors' reward, 6,400 episodes,
+  batches of 64 episodes, one update per episode;
+* ``n-agents``: MADDPG and the recurrent critic with 3 and 4 agents, authors' reward;
+* ``all``: the three experiments of the paper, then its examples; ``report``: redraw only;
+  ``references``: the scripted teams with 2-4 agents and the radial model's bounds
+  (:mod:`benchmarks.paper.bounds`).
 
-Every run writes SB3's ``progress.csv``, ``config.json``, ``model.zip`` and, last, ``result.json``; a
-second invocation skips the runs whose ``result.json`` exists. Figures (PNG) and ``results.md`` are drawn
+Every run trains in resumable chunks (:mod:`benchmarks.paper.training`) and writes SB3's ``progress.csv``,
+``config.json``, ``model.zip``, the paired evaluation (:mod:`benchmarks.paper.evaluation`) and, last,
+``result.json``; a second invocation skips the runs whose ``result.json`` exists and resumes the others
+from their last checkpoint. Figures (PNG) and ``results.md`` are drawn
 from the finished runs after every invocation (:mod:`benchmarks.paper.plots`).
 
 The paper's settings (batches of 256 episodes, one update per episode, ~15k episodes) take hours per run

@@ -26,8 +26,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "experiment",
-        choices=[*EXPERIMENTS, "examples", "all", "report"],
-        help="an experiment; 'all' runs the paper's three and its examples; 'report' only redraws",
+        choices=[*EXPERIMENTS, "examples", "all", "report", "references"],
+        help="an experiment; 'all' runs the paper's three and its examples; 'report' only redraws; "
+        "'references' evaluates the scripted teams (2-4 agents) and the radial model's bounds",
     )
     parser.add_argument("--seeds", type=int, default=4, help="seeds 0..N-1 of every configuration")
     parser.add_argument(
@@ -79,6 +80,11 @@ def main(argv: list[str] | None = None) -> None:
     if settings.reward != "paper":
         root = root / f"{settings.reward}-reward"
     root.mkdir(parents=True, exist_ok=True)
+    if args.experiment == "references":
+        from benchmarks.paper.tables import references_report
+
+        print(f"wrote {references_report(root, settings, cells_per_step=1 if args.quick else 4)}")
+        return
     experiments = {"all": PAPER_EXPERIMENTS, "examples": (), "report": ()}.get(
         args.experiment, (args.experiment,)
     )

@@ -149,3 +149,30 @@ def return_table(
     if n_agents == 2:
         lines += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
     return "\n".join(lines)
+
+
+def references_report(root: Path, settings: Settings, cells_per_step: int) -> Path:
+    """``references.md``: the scripted and random teams with 2, 3 and 4 agents on the paired episodes, and
+    the radial model's bounds (2 agents), under the settings' reward."""
+    sections = [
+        f"# Reference teams, {settings.reward} reward, {settings.eval_episodes} paired episodes (greedy)",
+        "",
+        "Written by `python -m benchmarks.paper references`; columns as in results.md.",
+        "",
+    ]
+    for n_agents in (2, 3, 4):
+        references = reference_runs(settings, root, n_agents)
+        straight = references["straight to the goal (scripted, partial)"]["return"]
+        sections += [
+            f"## {n_agents} agents",
+            "",
+            COLUMNS,
+            "|" + "---|" * 11,
+            *reference_rows(references, straight),
+        ]
+        if n_agents == 2:
+            sections += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
+        sections.append("")
+    path = root / "references.md"
+    path.write_text("\n".join(sections))
+    return path
