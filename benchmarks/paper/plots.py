@@ -256,8 +256,8 @@ def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
                 )
             ax.set(title=f"{title}, {observability}", xlabel="training episodes", ylabel="per step")
             ax.grid(alpha=0.3)
-        if row[0].lines:
-            row[0].legend(fontsize=7)
+        if row[1].lines:  # the difference panel has every run (the oldest runs logged no sq_dist)
+            row[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
