@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.experiment in ("examples", "all"):
         plot_examples(example_model(root, settings), root / "examples.png")
     # The radial model's bounds on a coarse grid in a smoke run (seconds), a finer one otherwise.
-    print(f"wrote {write_report(root, settings, cells_per_step=1 if args.quick else 4)}")
+    print(f"wrote {write_report(root, settings, 1 if args.quick else 4, experiments)}")
 
 
 if __name__ == "__main__":

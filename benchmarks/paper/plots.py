@@ -20,6 +20,7 @@ from matplotlib.axes import Axes
 from benchmarks.paper.experiments import (
     ARCHITECTURES,
     EXAMPLES_CONFIG,
+    EXPERIMENT_SETTINGS,
     EXPERIMENTS,
     PAPER_SETTINGS,
     Config,
@@ -263,7 +264,9 @@ def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(root: Path, settings: Settings, cells_per_step: int = 4) -> Path:
+def write_report(
+    root: Path, settings: Settings, cells_per_step: int = 4, requested: tuple[str, ...] = ()
+) -> Path:
     """Draw the figure of every experiment with a finished run and write ``results.md`` for all of them
     (so a partial sweep reports what it has, and rows not run yet say so); return its path."""
     results = load_results(root, settings)
@@ -296,6 +299,11 @@ def write_report(root: Path, settings: Settings, cells_per_step: int = 4) -> Pat
         ]
     for experiment, configs in EXPERIMENTS.items():
         sections += [f"## {experiment}", ""]
+        own = EXPERIMENT_SETTINGS.get(experiment)
+        if own is not None and own.tag != settings.tag and experiment not in requested:
+            # Its configurations are also other experiments'; under these settings they are not its runs.
+            sections += [f"Trained under its own settings: `python -m benchmarks.paper {experiment}`.", ""]
+            continue
         curves = load_curves(root, settings, configs)
         if not len(curves):
             sections += ["No run finished under these settings.", ""]
