@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 import torch as th
 from conftest import TINY, TINY_NET, VARIANTS, CountingEnv, arrival
+from gymnasium import spaces
 
 from sb3_rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg.common.distributions import make_codec
 
 GAMMA, ONLINE_Q = 0.9, 0.5
 
@@ -176,3 +178,34 @@ def test_recurrent_critic_history_is_the_replayed_one(variant, monkeypatch):
     value_soft = losses(data, flip_soft=True, online_constant=False)[1]
     assert abs(value_replayed[0] - value[0]) > 1e-3, "the policy loss must follow agent 0's replayed history"
     assert value_soft[0] == pytest.approx(value[0], rel=1e-6), "agent 0's past current actions must not enter"
+
+
+def test_stored_actions_soft_or_one_hot() -> None:
+    """``stored_actions="soft"`` stores the Gumbel-softmax sample whose argmax was executed; ``"one_hot"``
+    stores the executed action; either way the same noise gives the same action."""
+    codecs = {
+        mode: make_codec(spaces.MultiDiscrete([5, 2]), stored_actions=mode) for mode in ("one_hot", "soft")
+    }
+    logits = th.randn(6, 7)
+    actions, encodings = {}, {}
+    for mode, codec in codecs.items():
+        th.manual_seed(0)
+        actions[mode], encodings[mode] = codec.act(logits, deterministic=False)
+    assert th.equal(actions["soft"], actions["one_hot"])
+    for index, part in enumerate((slice(0, 5), slice(5, 7))):
+        soft, one_hot = encodings["soft"][:, part], encodings["one_hot"][:, part]
+        th.testing.assert_close(soft.sum(-1), th.ones(6))
+        assert th.equal(soft.argmax(-1), actions["soft"][:, index])
+        assert th.equal(one_hot.argmax(-1), actions["soft"][:, index])
+        assert ((soft > 0) & (soft < 1)).all() and set(one_hot.unique().tolist()) == {0.0, 1.0}
+    model = RecurrentMADDPG(
+        "LstmPolicy", arrival(2), policy_kwargs={**TINY_NET, "stored_actions": "soft"}, **TINY
+    )
+    model.learn(16)
+    stored = th.as_tensor(model.replay_buffer.actions[: model.replay_buffer.pos])
+    assert ((stored > 0) & (stored < 1)).all()
+    with pytest.raises(
+        ValueError,
+        match="stored_actions='hard' is not allowed: stored_actions must be one of 'one_hot', 'soft'",
+    ):
+        RecurrentMADDPG("LstmPolicy", arrival(2), policy_kwargs={"stored_actions": "hard"})

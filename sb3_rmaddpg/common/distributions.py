@@ -4,16 +4,21 @@ Discrete and MultiDiscrete spaces use the Gumbel-softmax relaxation (one relaxed
 sub-action, as the original MADDPG code): the soft sample feeds the critic, a hard sample (or the
 argmax when deterministic) goes to the env. Box spaces use a deterministic tanh actor with Gaussian
 exploration noise, as DDPG. Either way the replay buffer stores the *critic encoding* of the action
-actually taken (one-hot for categorical parts, [-1, 1]-scaled for boxes), so the critic is trained on
-what happened.
+actually taken ([-1, 1]-scaled for boxes; for categorical parts one-hot, or with ``stored_actions="soft"``
+the Gumbel-softmax sample whose argmax was taken), so the critic is trained on what happened.
 """
 
 from abc import ABC, abstractmethod
+from typing import Literal
 
 import numpy as np
 import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
+
+#: How the buffer stores a categorical action taken: ``"one_hot"`` (the action executed) or ``"soft"`` (the
+#: Gumbel-softmax sample whose argmax was executed, the encoding targets and the policy loss feed the critic).
+StoredActions = Literal["one_hot", "soft"]
 
 
 class ActionCodec(ABC):
@@ -40,9 +45,17 @@ class ActionCodec(ABC):
 class CategoricalCodec(ActionCodec):
     """Discrete or MultiDiscrete spaces through Gumbel-softmax."""
 
-    def __init__(self, space: spaces.Discrete | spaces.MultiDiscrete, temperature: float = 1.0) -> None:
+    def __init__(
+        self,
+        space: spaces.Discrete | spaces.MultiDiscrete,
+        temperature: float = 1.0,
+        stored_actions: StoredActions = "one_hot",
+    ) -> None:
         if temperature <= 0:
             raise ValueError(f"gumbel_temperature must be > 0, got {temperature}")
+        if stored_actions not in ("one_hot", "soft"):
+            raise ValueError(f"stored_actions must be 'one_hot' or 'soft', got {stored_actions!r}")
+        self.soft_encoding = stored_actions == "soft"
         self.scalar = isinstance(space, spaces.Discrete)
         self.nvec = [int(space.n)] if self.scalar else [int(n) for n in np.asarray(space.nvec).ravel()]
         self.start = np.asarray(space.start).ravel()
@@ -57,8 +70,12 @@ class CategoricalCodec(ActionCodec):
     def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
         if not deterministic:  # Gumbel-max: the argmax of Gumbel-perturbed logits is a categorical sample
             logits = logits - th.empty_like(logits).exponential_().log()
-        choices = [part.argmax(dim=-1) for part in logits.split(self.nvec, dim=-1)]
-        encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
+        parts = logits.split(self.nvec, dim=-1)
+        choices = [part.argmax(dim=-1) for part in parts]
+        if self.soft_encoding:  # softmax of the perturbed logits: the Gumbel-softmax sample of this action
+            encoding = th.cat([F.softmax(part / self.temperature, dim=-1) for part in parts], dim=-1)
+        else:
+            encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
         return th.stack(choices, dim=-1), encoding
 
     def to_env(self, env_action: np.ndarray) -> np.ndarray:
@@ -91,10 +108,15 @@ class TanhCodec(ActionCodec):
         return action.reshape(*action.shape[:-1], *self.shape).astype(np.float32)
 
 
-def make_codec(space: spaces.Space, gumbel_temperature: float = 1.0, noise_std: float = 0.1) -> ActionCodec:
+def make_codec(
+    space: spaces.Space,
+    gumbel_temperature: float = 1.0,
+    noise_std: float = 0.1,
+    stored_actions: StoredActions = "one_hot",
+) -> ActionCodec:
     """The codec for one agent's action space; other spaces raise a ValueError naming them."""
     if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
-        return CategoricalCodec(space, gumbel_temperature)
+        return CategoricalCodec(space, gumbel_temperature, stored_actions)
     if isinstance(space, spaces.Box):
         return TanhCodec(space, noise_std)
     raise ValueError(

@@ -21,7 +21,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_rmaddpg.common import validation
-from sb3_rmaddpg.common.distributions import ActionCodec, make_codec
+from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_codec
 from sb3_rmaddpg.common.networks import GroupNet
 from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
 from sb3_rmaddpg.common.vec_env import JointSpaces
@@ -41,6 +41,10 @@ class RMADDPGPolicy(BasePolicy):
     :param share_parameters: one actor per group of identical agents and one critic for all
     :param gumbel_temperature: temperature of the Gumbel-softmax for discrete actions
     :param exploration_noise: std of the Gaussian noise added to Box actions while collecting
+    :param stored_actions: what the buffer keeps of a discrete action taken, so what replayed histories and
+        the critic loss feed the critic: ``"one_hot"`` (the action executed) or ``"soft"`` (the
+        Gumbel-softmax sample whose argmax was executed, as the authors' code). Targets and the policy
+        loss feed soft samples either way.
     """
 
     def __init__(
@@ -55,6 +59,7 @@ class RMADDPGPolicy(BasePolicy):
         share_parameters: bool = False,
         gumbel_temperature: float = 1.0,
         exploration_noise: float = 0.1,
+        stored_actions: StoredActions = "one_hot",
         activation_fn: type[nn.Module] = nn.ReLU,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
@@ -79,6 +84,7 @@ class RMADDPGPolicy(BasePolicy):
             "gumbel_temperature", gumbel_temperature, 0, low_open=True
         )
         self.exploration_noise = validation.number("exploration_noise", exploration_noise, 0)
+        self.stored_actions = validation.choice("stored_actions", stored_actions, ("one_hot", "soft"))
         self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
         self.joint = JointSpaces(observation_space, action_space)
         self._build(lr_schedule)
@@ -98,7 +104,12 @@ class RMADDPGPolicy(BasePolicy):
                 groups.append([agent])
         self.groups = groups
         self.codecs: list[ActionCodec] = [
-            make_codec(joint.action_spaces[g[0]], self.gumbel_temperature, self.exploration_noise)
+            make_codec(
+                joint.action_spaces[g[0]],
+                self.gumbel_temperature,
+                self.exploration_noise,
+                self.stored_actions,
+            )
             for g in groups
         ]
         obs_offsets = np.cumsum([0, *joint.obs_dims])
@@ -176,6 +187,7 @@ class RMADDPGPolicy(BasePolicy):
             share_parameters=self.share_parameters,
             gumbel_temperature=self.gumbel_temperature,
             exploration_noise=self.exploration_noise,
+            stored_actions=self.stored_actions,
             activation_fn=self.activation_fn,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
