@@ -16,6 +16,10 @@ Training speed of RecurrentMADDPG in env steps per second, and a side-by-side ru
    episodes, and an evaluation (sampled actions, as AgileRL's own ``test``) on fixed seeds, beside a random
    policy's.
 
+3. **The full R-MADDPG update** (arrival, 2 agents, batches of 64 and 256 whole 100-step episodes), this
+   tree against the commit before the replayed-history critic and the native LSTM, side by side in one
+   run: :mod:`benchmarks.update_speed` (also runnable alone; it writes ``update_speed.json``/``.png``).
+
 Every run's wall time is split into env steps, updates (replay sampling included) and the rest (acting,
 storing, bookkeeping) by timing the env's ``step`` and the algorithm's update: no profiler overhead.
 
@@ -41,6 +45,7 @@ import torch as th
 from mpe2 import simple_spread_v4
 
 from benchmarks.env_speed import machine_info
+from benchmarks.update_speed import PREVIOUS, bench_update
 from sb3_rmaddpg.envs import make_arrival_vec_env
 from sb3_rmaddpg.rmaddpg import RecurrentMADDPG
 
@@ -429,6 +434,10 @@ def main() -> None:
     )
     results["simple_spread"] = bench_spread(
         settings["spread_steps"], settings["spread_seeds"], settings["spread_eval_episodes"]
+    )
+    update_batches = [16] if quick else [64, 256]
+    results["update"] = bench_update(
+        PREVIOUS, update_batches, 2 if quick else 5, 1 if quick else 3, args.threads
     )
     results["machine"]["load_average_1min_end"] = os.getloadavg()[0]
     output.parent.mkdir(parents=True, exist_ok=True)
