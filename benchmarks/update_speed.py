@@ -67,28 +67,38 @@ def worker(batch_sizes: list[int], updates: int, threads: int) -> dict[str, floa
     return result
 
 
-def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -> dict[str, float]:
-    """:func:`worker` in a subprocess that imports sb3_rmaddpg from ``tree``."""
+def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -> dict[str, Any]:
+    """:func:`worker` in a subprocess that imports sb3_rmaddpg from ``tree`` (its working directory and
+    ``PYTHONPATH``); this file is loaded by path, so nothing of this tree shadows ``tree``."""
     code = (
-        f"import json, sys; sys.path.insert(0, {str(ROOT)!r}); from benchmarks.update_speed import worker; "
-        f"print(json.dumps(worker({batch_sizes!r}, {updates}, {threads})))"
+        "import importlib.util, json, sb3_rmaddpg; "
+        f"spec = importlib.util.spec_from_file_location('update_speed', {__file__!r}); "
+        "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module); "
+        f"print(json.dumps({{'sb3_rmaddpg': sb3_rmaddpg.__file__, "
+        f"**module.worker({batch_sizes!r}, {updates}, {threads})}}))"
     )
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": str(threads)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tree, env=env, check=True, capture_output=True, text=True
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if not result["sb3_rmaddpg"].startswith(str(tree)):
+        raise RuntimeError(f"the worker for {tree} imported {result['sb3_rmaddpg']}")
+    return result
 
 
 def bench_update(
-    previous: str, batch_sizes: list[int], updates: int, rounds: int, threads: int
+    previous: str, batch_sizes: list[int], updates: int, rounds: int, threads: int, repo: Path = ROOT
 ) -> dict[str, Any]:
-    """Alternate this tree and ``previous`` for ``rounds`` rounds; medians and the median speed-up."""
+    """Alternate this tree and commit ``previous`` of ``repo`` for ``rounds`` rounds; medians and the median
+    speed-up."""
     with tempfile.TemporaryDirectory() as tmp:
         archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", previous], check=True, capture_output=True
+            ["git", "-C", str(repo), "archive", previous], check=True, capture_output=True
         )
         subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
         commit = subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", previous], check=True, capture_output=True, text=True
+            ["git", "-C", str(repo), "rev-parse", previous], check=True, capture_output=True, text=True
         ).stdout.strip()
         trees = {"previous": Path(tmp), "current": ROOT}
         runs: dict[str, list[dict[str, float]]] = {"previous": [], "current": []}
