@@ -36,10 +36,20 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
+from sb3_rmaddpg.common.learn_plan import (
+    TorchThreads,
+    announce_plan,
+    check_torch_threads,
+    resolve_torch_threads,
+    torch_thread_count,
+)
 from sb3_rmaddpg.common.save_util import load_buffer, save_buffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
 from sb3_rmaddpg.common.utils import write_atomically
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
+
+#: attributes that live only within one run, never saved
+_PER_RUN_STATE = ("_rnn_states", "_metric_sums", "_metric_steps", "_last_dump_timesteps")
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
@@ -57,6 +67,9 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param n_envs: copies of the env to run side by side (env id or callable only)
     :param vec_env_cls: ``DummyVecEnv`` (default) or ``SubprocVecEnv`` for those copies
     :param env_kwargs: keyword arguments for the env id or callable
+    :param torch_threads: torch threads on CPU while ``learn`` runs (restored after): ``"auto"`` is 1,
+        fastest for these small networks, unless you set a count yourself (``th.set_num_threads`` or
+        ``OMP_NUM_THREADS``); ``None`` leaves torch's setting alone. Ignored on a GPU.
     """
 
     replay_buffer: RecurrentSequenceBuffer
@@ -81,6 +94,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
+        torch_threads: TorchThreads = "auto",
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -133,6 +147,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.Dict),
         )
         self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
+        self.torch_threads = check_torch_threads(torch_threads)
+        self._last_dump_timesteps: int | None = None
         self._rnn_states: RNNStates | None = None
         self._metric_sums: dict[str, np.ndarray] = {}
         self._metric_steps = np.zeros(0)
@@ -193,7 +209,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         return validation.subclass("policy", policy, cls.policy_base, allowed)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_rnn_states", "_metric_sums", "_metric_steps"]
+        return [*super()._excluded_save_params(), *_PER_RUN_STATE]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
@@ -213,6 +229,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         info sums go too. Like SB3's ``ep_info_buffer``, the info means restart with the step count.
         """
         env_reset = reset_num_timesteps or self._last_obs is None
+        requested = total_timesteps
         total_timesteps, callback = super()._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
@@ -221,7 +238,25 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             self._metric_sums, self._metric_steps = {}, np.zeros(0)
         if reset_num_timesteps:
             self.ep_metric_buffer = {}
+            self._last_dump_timesteps = None
+        announce_plan(self, requested, total_timesteps)
         return total_timesteps, callback
+
+    def learn(  # type: ignore[override]
+        self: SelfMultiAgentOffPolicyAlgorithm,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMultiAgentOffPolicyAlgorithm:
+        """SB3's ``learn`` on ``torch_threads`` CPU threads. ``log_interval`` counts episodes, as SB3's,
+        but dumps once per step however many intervals the envs' episodes cross together."""
+        with torch_thread_count(resolve_torch_threads(self.torch_threads, self.device)):
+            return super().learn(
+                total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
+            )
 
     def collect_rollouts(
         self,
@@ -292,11 +327,12 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             self._last_obs, self._last_episode_starts = new_obs, dones
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             self._on_step()
-            for _ in np.flatnonzero(dones):
-                num_collected_episodes += 1
-                self._episode_num += 1
-                if log_interval is not None and self._episode_num % log_interval == 0:
-                    self.dump_logs()
+            if dones.any():
+                previous, ended = self._episode_num, int(dones.sum())
+                num_collected_episodes += ended
+                self._episode_num += ended
+                if log_interval is not None and self._episode_num // log_interval > previous // log_interval:
+                    self.dump_logs()  # once, however many intervals the envs' episodes crossed together
         callback.on_rollout_end()
         return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training)
 
@@ -322,9 +358,26 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         buffer.append(float(value))
 
     def dump_logs(self) -> None:
+        """SB3's, plus the episode means of the env's metrics; a second call at the same step does
+        nothing, so that progress.csv and TensorBoard get one point per step."""
+        if self._last_dump_timesteps == self.num_timesteps:
+            return
         for key, values in self.ep_metric_buffer.items():
             self.logger.record(f"rollout/{key}", safe_mean(list(values)))
         super().dump_logs()
+        self._last_dump_timesteps = self.num_timesteps
+
+    def set_env(self, env: GymEnv | Any, force_reset: bool = True) -> None:
+        """SB3's ``set_env``, with an error that says what to do when the number of envs differs."""
+        venv = self._wrap_env(env, self.verbose)
+        if venv.num_envs != self.n_envs:
+            raise ValueError(
+                f"set_env needs as many envs as the model has ({self.n_envs}), got {venv.num_envs}: the "
+                "replay buffer and the recurrent states are sized per env. To go on with another number "
+                f"of envs, save the model and load it with the new one: {type(self).__name__}.load(path, "
+                "env=new_env)"
+            )
+        super().set_env(venv, force_reset)
 
     def predict(
         self,

@@ -13,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from sb3_rmaddpg.envs.arrival import ArrivalCore
@@ -111,15 +112,20 @@ class ArrivalVecEnv(VecEnv):
         return len(list(self._get_indices(indices)))
 
 
-def make_arrival_vec_env(n_envs: int, seed: int | None = None, **kwargs: Any) -> ArrivalVecEnv:
+def make_arrival_vec_env(
+    n_envs: int, seed: int | None = None, monitor: bool = True, **kwargs: Any
+) -> ArrivalVecEnv | VecMonitor:
     """
     Make :class:`ArrivalVecEnv`, the counterpart of SB3's ``make_vec_env`` for the batched core.
 
     :param n_envs: number of teams
     :param seed: env k's first episode is seeded ``seed + k``; None draws fresh entropy
+    :param monitor: wrap it in SB3's ``VecMonitor``, as ``make_vec_env`` monitors its envs, so that
+        ``evaluate_policy`` and ``EvalCallback`` read episode rewards without warnings (attributes such
+        as ``core`` pass through the wrapper)
     :param kwargs: :class:`ArrivalVecEnv`'s keyword arguments
     """
     vec_env = ArrivalVecEnv(n_envs, **kwargs)
     if seed is not None:
         vec_env.seed(seed)
-    return vec_env
+    return VecMonitor(vec_env) if monitor else vec_env

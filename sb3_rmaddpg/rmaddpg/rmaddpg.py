@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.buffers import HiddenStateMode
 from sb3_rmaddpg.common.divergence import DIVERGENCE_THRESHOLD, UpdateGuard
+from sb3_rmaddpg.common.learn_plan import TorchThreads
 from sb3_rmaddpg.common.networks import clip_grad_norm_per_member
 from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
@@ -54,6 +55,8 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
     :param divergence_threshold: an update that makes any weight non-finite or larger than this in
         absolute value is undone and stops training (see
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
+    :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
+        count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "LstmPolicy": LstmPolicy}
@@ -82,6 +85,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
+        torch_threads: TorchThreads = "auto",
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -112,6 +116,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             n_envs=n_envs,
             vec_env_cls=vec_env_cls,
             env_kwargs=env_kwargs,
+            torch_threads=torch_threads,
             policy_kwargs=policy_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
