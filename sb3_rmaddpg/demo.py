@@ -1,52 +1,74 @@
 """The README's main job: train R-MADDPG on the simultaneous-arrival task, print and plot what it learned.
 
 ``python -m sb3_rmaddpg.demo`` trains on the batched arrival env (partial observation, 20 messages by
-default), evaluates the trained team against a random team on the same seeds, prints the paper's
-measures, and writes ``learning_curve.png``, ``episode.png`` and SB3's ``progress.csv`` to ``--out``.
-The defaults are sized for a laptop-scale run of minutes, not the paper's 15k-episode budget.
+default), evaluating the greedy team every ``--eval-every`` steps; then it measures the trained team, a
+random team and a scripted one (straight to the goal, silent) on the same fresh episodes and prints the
+paper's measures. It writes to ``--out``: ``learning_curve.png`` (training and greedy curves against both
+baselines), ``episode.png`` (one greedy episode: trajectories, distances over time, messages),
+``summary.json`` (settings, steps and updates that really ran, wall time, every number printed) and
+SB3's ``progress.csv``. The defaults are sized for a run of minutes, not the paper's 15k-episode budget.
 """
 
 import argparse
+import json
+import os
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
+from sb3_rmaddpg.common.learn_plan import plan_learn, resolve_torch_threads, torch_thread_count
 from sb3_rmaddpg.envs import SimultaneousArrivalEnv
+from sb3_rmaddpg.envs.baselines import RandomTeam, StraightToGoal
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS
 
-MEASURES = ("team_dist", "team_diff", "messages_sent_last", "reward")
+#: (key, what it measures); lower is better for the first two
+MEASURES = {
+    "team_dist": "team distance per step",
+    "team_diff": "difference of distances per step",
+    "messages_sent_last": "messages per episode",
+    "reward": "episode reward",
+}
+EVAL_SEED, CURVE_SEED = 10_000, 20_000
+TRAIN_FREQ = 100  # steps of each env between updates (the paper's)
+__all__ = ["RandomTeam", "StraightToGoal", "draw_episode", "main", "record_episode"]
 
 
-class RandomTeam:
-    """Uniformly random actions with the ``predict`` signature, as the baseline to beat."""
-
-    def __init__(self, action_space: Any, seed: int) -> None:
-        self.action_space = action_space
-        self.action_space.seed(seed)
-
-    def predict(
-        self, obs: np.ndarray, state: Any, episode_start: Any, deterministic: bool
-    ) -> tuple[np.ndarray, None]:
-        return np.stack([self.action_space.sample() for _ in range(len(obs))]), None
-
-
-def record_episode(model: RecurrentMADDPG, env_kwargs: dict[str, Any], seed: int) -> dict[str, np.ndarray]:
-    """Positions, goal and delivered messages of one deterministic episode of the trained team."""
-    env = SimultaneousArrivalEnv(**env_kwargs)
+def record_episode(
+    model: Any, env_kwargs: dict[str, Any], seed: int, frame_steps: tuple[int, ...] = ()
+) -> dict[str, Any]:
+    """One greedy episode of one team: positions, goal, delivered messages, distances, budget left, and the
+    renderer's frames at ``frame_steps`` (0 is the start)."""
+    env = SimultaneousArrivalEnv(render_mode="rgb_array" if frame_steps else None, **env_kwargs)
     obs, _ = env.reset(seed=seed)
-    positions, sent, state, start, done = [env.core.positions[0].copy()], [], None, True, False
+    core = env.core
+    positions, sent, budget, state, done = [core.positions[0].copy()], [], [1.0], None, False
+    frames = {0: env.render()} if 0 in frame_steps else {}
     while not done:
-        action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
-        obs, _, terminated, truncated, _ = env.step(action)
-        positions.append(env.core.positions[0].copy())
-        sent.append(env.core.sent[0].copy())
-        start, done = False, terminated or truncated
-    return {"positions": np.array(positions), "goal": env.core.goal[0].copy(), "sent": np.array(sent)}
+        start = np.array([not sent])
+        action, state = model.predict(obs, state=state, episode_start=start, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        positions.append(core.positions[0].copy())
+        sent.append(core.sent[0].copy())
+        budget.append(info["budget_left"])
+        if len(sent) in frame_steps:
+            frames[len(sent)] = env.render()
+        done = terminated or truncated
+    positions_array, goal = np.array(positions), core.goal[0].copy()
+    return {
+        "positions": positions_array,
+        "goal": goal,
+        "sent": np.array(sent),
+        "distances": np.linalg.norm(positions_array - goal, axis=-1),
+        "budget": np.array(budget),
+        "frames": frames,
+    }
 
 
 def draw_episode(ax: Any, episode: dict[str, np.ndarray]) -> None:
@@ -62,41 +84,126 @@ def draw_episode(ax: Any, episode: dict[str, np.ndarray]) -> None:
     ax.scatter(*episode["goal"], color="black", marker="X", s=120, label="goal")
 
 
-def plot_results(out: Path, episode: dict[str, np.ndarray]) -> None:
-    """Learning curves from SB3's progress.csv and the example episode's trajectories."""
+def measure(team: Any, env_kwargs: dict[str, Any], episodes: int, seed: int) -> dict[str, np.ndarray]:
+    """The paper's measures of ``team`` over ``episodes`` greedy episodes, the same ones for the same seed."""
+    env = make_arrival_vec_env(min(episodes, 20), seed=seed, **env_kwargs)
+    return evaluate_metrics(team, env, n_eval_episodes=episodes, deterministic=True)
+
+
+class GreedyCurve(BaseCallback):
+    """Every ``every`` steps, the greedy team's means on the same fresh episodes (the curves of training
+    episodes follow the exploring policy, whose messages say little about the argmax policy's)."""
+
+    def __init__(self, env_kwargs: dict[str, Any], every: int, episodes: int) -> None:
+        super().__init__()
+        self.env_kwargs, self.every, self.episodes = env_kwargs, every, episodes
+        self.points: list[dict[str, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps // self.every > (self.num_timesteps - self.training_env.num_envs) // self.every:
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> None:
+        metrics = measure(self.model, self.env_kwargs, self.episodes, CURVE_SEED)
+        self.points.append({"steps": self.num_timesteps, **{k: float(metrics[k].mean()) for k in MEASURES}})
+
+
+def plot_learning_curve(progress_csv: Path, summary: dict[str, Any], path: Path) -> None:
+    """Training episodes' means (exploring) and the greedy curve, against the random and scripted teams."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    progress = pd.read_csv(out / "progress.csv")
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, key, title in zip(
-        axes,
-        ("rollout/team_dist", "rollout/team_diff", "rollout/messages_sent_last"),
-        ("team distance per step", "difference per step", "messages per episode"),
-    ):
-        rows = progress.dropna(subset=[key])
-        ax.plot(rows["time/total_timesteps"] / 1000, rows[key])
-        ax.set(title=title, xlabel="env steps (thousands)")
+    progress, curve = pd.read_csv(progress_csv), pd.DataFrame(summary["greedy_curve"])
+    budget = summary["settings"]["comm_budget"]
+    titles = {
+        "team_dist": "team distance per step (lower is better)",
+        "team_diff": "difference of distances per step (lower is better)",
+        "messages_sent_last": f"messages per episode (budget {budget})",
+    }
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for ax, (key, title) in zip(axes, titles.items()):
+        if key != "messages_sent_last":  # the exploring policy's messages are not the greedy team's
+            rows = progress.dropna(subset=[f"rollout/{key}"])
+            ax.plot(rows["time/total_timesteps"] / 1000, rows[f"rollout/{key}"], color="tab:blue", alpha=0.45,
+                    label="trained team: training episodes (exploring)")  # fmt: skip
+        greedy = "trained team: greedy evaluation"
+        ax.plot(curve["steps"] / 1000, curve[key], "o-", color="tab:blue", markersize=3, label=greedy)
+        for team, style in (("random", ("grey", "--")), ("scripted", ("tab:green", ":"))):
+            value = summary["evaluation"][team][key]["mean"]
+            ax.axhline(value, color=style[0], ls=style[1], label=f"{TEAM_LABELS[team]}: {value:.2f}")
+        ax.set(title=title, xlabel="env steps of all envs (thousands)", ylabel=MEASURES[key])
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    run = f"{summary['steps_run']:,} steps, {summary['updates']:,} updates, {summary['train_seconds']:.0f} s"
+    fig.suptitle(f"{summary['label']}: {run}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=120)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(5, 5))
-    draw_episode(ax, episode)
-    ax.set(title="example episode (stars: messages sent)", aspect="equal")
-    ax.legend(loc="best")
+
+def plot_episode(episode: dict[str, Any], title: str, path: Path) -> None:
+    """One greedy episode: trajectories with each delivered message, distances to the goal over time, and
+    the message timeline with the team's budget."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sent, distances = episode["sent"], episode["distances"]
+    fig = plt.figure(figsize=(12, 4.8))
+    grid = fig.add_gridspec(2, 2, width_ratios=(1, 1.6), height_ratios=(1.6, 1))
+    path_ax, dist_ax, msg_ax = (
+        fig.add_subplot(grid[:, 0]),
+        fig.add_subplot(grid[0, 1]),
+        fig.add_subplot(grid[1, 1]),
+    )
+    draw_episode(path_ax, episode)
+    steps = np.arange(len(distances))
+    for agent in range(sent.shape[1]):
+        colour = AGENT_COLOURS[agent % len(AGENT_COLOURS)] / 255
+        talked = np.flatnonzero(sent[:, agent]) + 1
+        dist_ax.plot(
+            steps, distances[:, agent], color=colour, label=f"agent {agent} ({len(talked)} messages)"
+        )
+        msg_ax.eventplot(talked, lineoffsets=agent, linelengths=0.7, colors=[colour])
+    path_ax.set(title="trajectories (o start, * message delivered)", xlabel="x", ylabel="y", aspect="equal")
+    path_ax.legend(loc="best", fontsize=8)
+    dist_ax.set(title="distance to the goal (arriving together: curves close)", ylabel="distance")
+    dist_ax.legend(fontsize=8)
+    dist_ax.grid(alpha=0.3)
+    agents = range(sent.shape[1])
+    msg_ax.set(xlabel="step", yticks=list(agents), yticklabels=[f"agent {a}" for a in agents])
+    msg_ax.set_ylim(-0.5, sent.shape[1] - 0.5)
+    msg_ax.set_title("messages delivered, and the team's budget left (grey)", fontsize=10)
+    budget_ax = msg_ax.twinx()
+    budget_ax.plot(steps, episode["budget"], color="grey")
+    budget_ax.set(ylabel="budget left", ylim=(-0.05, 1.05))
+    for ax in (dist_ax, msg_ax):
+        ax.set_xlim(0, len(distances) - 1)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(out / "episode.png", dpi=120)
-    plt.close("all")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Parse the command line (see ``--help``), train, evaluate, print and plot."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=200_000)
+TEAM_LABELS = {
+    "random": "random team",
+    "scripted": "scripted: straight to goal, silent",
+    "trained": "trained",
+}
+
+
+def parse_args(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_rmaddpg.demo",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--timesteps", type=int, default=200_000, help="env steps of all envs together")
     parser.add_argument("--policy", default="LstmPolicy", choices=["LstmPolicy", "MlpPolicy"])
     parser.add_argument("--observability", default="partial", choices=["partial", "full"])
     parser.add_argument("--comm-budget", type=int, default=20)
@@ -104,36 +211,87 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch-size", type=int, default=32, help="episodes per update")
     parser.add_argument("--gradient-steps", type=int, default=4, help="updates per 100 steps of each env")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--eval-episodes", type=int, default=200)
+    parser.add_argument("--eval-every", type=int, default=10_000, help="steps between greedy evaluations")
+    parser.add_argument("--curve-episodes", type=int, default=20, help="episodes per greedy evaluation")
+    parser.add_argument("--eval-episodes", type=int, default=200, help="episodes of the final evaluation")
     parser.add_argument("--out", type=Path, default=Path("demo_results"))
-    args = parser.parse_args(argv)
+    return parser, parser.parse_args(argv)
 
-    th.set_num_threads(1)  # small networks: one thread is faster than two that contend
-    args.out.mkdir(parents=True, exist_ok=True)
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Parse the command line (see ``--help``), train, evaluate, print, plot; return the summary."""
+    parser, args = parse_args(argv)
+    learning_starts = args.batch_size * 100  # as many stored episodes as one batch
+    plan = plan_learn(0, args.timesteps, args.n_envs, TRAIN_FREQ, learning_starts, args.gradient_steps)
+    if plan.updates == 0:
+        parser.error(
+            f"--timesteps {args.timesteps} would end before training starts (after more than "
+            f"{learning_starts:,} stored steps, one batch of --batch-size {args.batch_size} episodes): "
+            f"pass --timesteps {plan.first_training_total} or more"
+        )
     env_kwargs = dict(observability=args.observability, comm_budget=args.comm_budget)
     model = RecurrentMADDPG(
         args.policy,
         make_arrival_vec_env(args.n_envs, seed=args.seed, **env_kwargs),
         batch_size=args.batch_size,
-        learning_starts=args.batch_size * 100,
+        learning_starts=learning_starts,
+        train_freq=TRAIN_FREQ,
         gradient_steps=args.gradient_steps,
         seed=args.seed,
     )
+    args.out.mkdir(parents=True, exist_ok=True)
     model.set_logger(configure(str(args.out), ["stdout", "csv"]))
-    model.learn(args.timesteps, log_interval=args.n_envs * 10, progress_bar=True)
-    model.dump_logs()  # the final point of the curves, also for runs shorter than one log interval
+    curve = GreedyCurve(env_kwargs, args.eval_every, args.curve_episodes)
+    started = time.perf_counter()
+    model.learn(args.timesteps, callback=curve, log_interval=args.n_envs, progress_bar=True)
+    train_seconds = time.perf_counter() - started
+    if not curve.points or curve.points[-1]["steps"] != model.num_timesteps:
+        curve.evaluate()  # the curve always ends where training did
+    model.dump_logs()  # the last point of the training curves (a no-op if learn just logged it)
     model.save(args.out / "model")
 
-    eval_env = make_arrival_vec_env(20, seed=10_000 + args.seed, **env_kwargs)
-    random_env = make_arrival_vec_env(20, seed=10_000 + args.seed, **env_kwargs)
-    trained = evaluate_metrics(model, eval_env, args.eval_episodes)
-    random = evaluate_metrics(RandomTeam(random_env.action_space, args.seed), random_env, args.eval_episodes)
-    print(f"\n{args.policy} after {args.timesteps} steps, {args.eval_episodes} evaluation episodes:")
-    print(f"{'measure':<22}{'random team':>14}{'trained team':>14}")
+    with torch_thread_count(resolve_torch_threads(model.torch_threads, model.device)):
+        teams = {
+            "random": RandomTeam(make_arrival_vec_env(1, **env_kwargs).action_space, args.seed),
+            "scripted": StraightToGoal(),
+            "trained": model,
+        }
+        seed = EVAL_SEED + args.seed
+        results = {name: measure(team, env_kwargs, args.eval_episodes, seed) for name, team in teams.items()}
+        episode = record_episode(model, env_kwargs, seed=args.seed)
+    label = "R-MADDPG" if args.policy == "LstmPolicy" else "MADDPG"
+    summary = {
+        "label": f"{label}, {args.observability} observation, {args.comm_budget} messages, seed {args.seed}",
+        "settings": {**vars(args), "out": str(args.out), "learning_starts": model.learning_starts},
+        "steps_requested": args.timesteps,
+        "steps_run": model.num_timesteps,
+        "updates": model._n_updates,
+        "episodes": model._episode_num,
+        "train_seconds": round(train_seconds, 1),
+        "torch_threads": th.get_num_threads() if model.torch_threads is None else model.torch_threads,
+        "machine": {"usable_cpus": len(os.sched_getaffinity(0)), "load_average_1min": os.getloadavg()[0]},
+        "evaluation": {
+            name: {k: {"mean": float(v[k].mean()), "std": float(v[k].std())} for k in MEASURES}
+            for name, v in results.items()
+        },
+        "greedy_curve": curve.points,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(
+        f"\n{summary['label']}: {summary['steps_run']:,} steps run ({args.timesteps:,} requested; whole "
+        f"rollouts of {TRAIN_FREQ} steps of each of {args.n_envs} envs), {summary['updates']:,} updates, "
+        f"{train_seconds:.0f} s. Greedy teams, {args.eval_episodes} fresh episodes (costs: lower is better):"
+    )
+    print(f"{'measure':<22}" + "".join(f"{TEAM_LABELS[name].split(':')[0]:>16}" for name in teams))
     for key in MEASURES:
-        print(f"{key:<22}{random[key].mean():>14.3f}{trained[key].mean():>14.3f}")
-    plot_results(args.out, record_episode(model, env_kwargs, seed=args.seed))
-    print(f"\nwrote {args.out / 'learning_curve.png'}, {args.out / 'episode.png'}, {args.out / 'model.zip'}")
+        print(f"{key:<22}" + "".join(f"{summary['evaluation'][name][key]['mean']:>16.3f}" for name in teams))
+    plot_learning_curve(args.out / "progress.csv", summary, args.out / "learning_curve.png")
+    plot_episode(
+        episode, f"{summary['label']}: one greedy episode (seed {args.seed})", args.out / "episode.png"
+    )
+    written = ("learning_curve.png", "episode.png", "summary.json", "progress.csv", "model.zip")
+    print(f"\nwrote {', '.join(str(args.out / name) for name in written)}")
+    return summary
 
 
 if __name__ == "__main__":

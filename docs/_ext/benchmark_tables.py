@@ -1,8 +1,10 @@
-"""Tables of the speed benchmarks, read from their JSON files at build time so the page never drifts from
-the committed results.
+"""Tables of the speed benchmarks and of the demo's recorded run, read from their JSON files at build time
+so the page never drifts from the committed results.
 
     .. env-speed-table:: ../../benchmarks/results/env_speed.json
     .. train-speed-table:: ../../benchmarks/results/train_speed.json
+    .. threads-table:: ../../benchmarks/results/threads.json
+    .. demo-summary-table:: ../_static/demo_summary.json
 
 A path is relative to the page; the page is rebuilt when the file changes.
 """
@@ -98,6 +100,60 @@ def train_speed_text(data: dict[str, Any]) -> str:
     )
 
 
+def threads_text(data: dict[str, Any]) -> str:
+    """``benchmarks/threads.py``: training speed per torch thread count, quiet and under load."""
+    blocks = [machine_line(data["machine"])]
+    for condition, result in data["conditions"].items():
+        rows = [
+            [
+                str(r["n_envs"]),
+                f"{r['threads']}{' (torch default)' if r['torch_default'] else ''}",
+                f"{r['median_steps_per_s']:,.0f}",
+                f"{r['median_ratio_to_one_thread']:.2f}",
+            ]
+            for r in result["results"]
+        ]
+        blocks += [
+            f"**{condition}** ({result['cpu_burners']} CPU-burning processes started by the benchmark; "
+            f"one-minute load average {result['load_average_1min_start']:.1f} at the start, "
+            f"{result['load_average_1min_end']:.1f} at the end):",
+            list_table(["envs", "torch threads", "env steps/s (median)", "ratio to 1 thread"], rows),
+        ]
+    return "\n\n".join(blocks)
+
+
+def demo_summary_text(data: dict[str, Any]) -> str:
+    """``python -m sb3_rmaddpg.demo``'s ``summary.json``: the run, then the greedy teams' measures."""
+    settings, machine = data["settings"], data["machine"]
+    teams = {
+        "random": "random team",
+        "scripted": "scripted: straight to the goal, silent",
+        "trained": "trained",
+    }
+    evaluation = data["evaluation"]
+    rows = [
+        [
+            label,
+            f"{evaluation[team]['team_dist']['mean']:.3f}",
+            f"{evaluation[team]['team_diff']['mean']:.3f}",
+            f"{evaluation[team]['messages_sent_last']['mean']:.1f}",
+        ]
+        for team, label in teams.items()
+    ]
+    threads = data["torch_threads"]
+    return "\n\n".join(
+        [
+            f"{data['label']}: ``python -m sb3_rmaddpg.demo`` ran {data['steps_run']:,} steps "
+            f"({data['episodes']:,} episodes of {settings['n_envs']} batched envs, {data['updates']:,} "
+            f"updates) in {data['train_seconds']:.0f} s of training, on {machine['usable_cpus']} CPUs "
+            f"(one-minute load average {machine['load_average_1min']:.1f} at the end) with torch on "
+            f"{threads} thread{'s' if threads != 1 else ''}. The greedy teams on {settings['eval_episodes']} "
+            "fresh episodes (costs per step: lower is better):",
+            list_table(["team", "team distance", "difference", "messages per episode"], rows),
+        ]
+    )
+
+
 def json_table(render: Callable[[dict[str, Any]], str]) -> type[SphinxDirective]:
     """A directive that reads the JSON file named by its argument and shows ``render``'s text of it."""
 
@@ -116,4 +172,6 @@ def json_table(render: Callable[[dict[str, Any]], str]) -> type[SphinxDirective]
 def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("env-speed-table", json_table(env_speed_text))
     app.add_directive("train-speed-table", json_table(train_speed_text))
+    app.add_directive("threads-table", json_table(threads_text))
+    app.add_directive("demo-summary-table", json_table(demo_summary_text))
     return {"parallel_read_safe": True, "parallel_write_safe": True}

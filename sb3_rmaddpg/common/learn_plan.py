@@ -77,7 +77,8 @@ def announce_plan(model: Any, requested: int, total_timesteps: int) -> LearnPlan
     plan = plan_learn(
         model.num_timesteps, total_timesteps, n_envs, freq.frequency, starts, model.gradient_steps
     )
-    chunks = f"whole rollouts of train_freq={freq.frequency} steps of each of {n_envs} envs"
+    envs = f"each of {n_envs} envs" if n_envs > 1 else "the env"
+    chunks = f"whole rollouts of train_freq={freq.frequency} steps of {envs}"
     if plan.updates == 0 and plan.end > plan.start:
         warnings.warn(
             f"learn(total_timesteps={requested}) will make no updates: it runs {plan.end - plan.start:,} "
