@@ -2,13 +2,14 @@
 Training speed against torch's thread count on CPU: the measurement behind ``torch_threads="auto"``.
 
 The README's quick start (R-MADDPG, ``LstmPolicy``, batches of 32 episodes, 4 updates per 100 steps of each
-env) on 16 batched envs and on a single env, with torch on 1 thread, on every count up to the usable CPUs,
-and on torch's own default, each in two conditions: **quiet** (nothing started by this script; the
-machine may be shared, so the load average is recorded) and **loaded** (one CPU-burning process per usable
-CPU, started by this script, as when other jobs share the cores). Each model first trains past
-``learning_starts``; then windows of ``learn()`` that include updates are timed, round-robin over the
-configurations so that load drifts hit them all alike; the same models serve both conditions. Reported:
-median env steps per second over the windows, and each count's ratio to one thread in the same round.
+env, here as 1 update per 25 so that windows stay short on a loaded machine) on 16 batched envs and on one
+env, with torch on 1 thread and on every count up to the usable CPUs (torch's default among them), in two
+conditions: **quiet** (nothing started by this script; the machine may be shared, so the load average is
+recorded) and **loaded** (one CPU-burning process per usable CPU, started by this script, as when other
+jobs share the cores). Each model first trains past ``learning_starts``; then windows of ``learn()`` that
+include updates are timed, round-robin over the configurations so that load drifts hit them all alike.
+Reported: median env steps per second over the windows, and each count's ratio to one thread in the same
+round.
 
 Run from the repository root: ``python -m benchmarks.threads [--repeats 3]``; writes
 ``benchmarks/results/threads.json`` and ``threads.png``.
@@ -36,10 +37,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 RESULTS = Path(__file__).parent / "results"
-QUICK_START = {"batch_size": 32, "learning_starts": 3_200, "gradient_steps": 4}
+#: the quick start's batches and its 4 updates per 100 steps of each env, as 1 update per 25 steps so that
+#: a window (one rollout) stays short on a loaded machine
+TRAIN_FREQ = 25
+QUICK_START = {"batch_size": 32, "learning_starts": 3_200, "train_freq": TRAIN_FREQ, "gradient_steps": 1}
 ENV_KWARGS = {"observability": "partial", "comm_budget": 20}
-#: env steps per timed window: 1 rollout (4 updates) of 16 envs, 5 rollouts (20 updates) of one env
-WINDOW_STEPS = {16: 1_600, 1: 500}
+#: env steps per timed window: one rollout (and its update) of 16 envs and of one env
+WINDOW_STEPS = {16: 400, 1: 25}
 #: torch's own count in this process (nothing here sets it outside learn())
 TORCH_DEFAULT = th.get_num_threads()
 
@@ -57,36 +61,40 @@ def cpu_burners(n: int) -> Iterator[list[int]]:
             proc.wait()
 
 
-def make_model(n_envs: int, torch_threads: int, seed: int) -> RecurrentMADDPG:
-    """The quick start's model, trained past ``learning_starts`` so that every timed window updates.
+def make_model(n_envs: int, seed: int) -> RecurrentMADDPG:
+    """The quick start's model, trained past ``learning_starts`` (on one thread) so every window updates.
 
-    Training starts after one rollout (whole episodes, sampled with replacement), not the quick start's
-    3,200 steps: the update's cost depends on the batch, not on how many episodes it is drawn from.
+    Training starts after one rollout (whole episodes, sampled with replacement), not after 3,200 steps:
+    an update's cost depends on the batch, not on how many episodes it is drawn from. The thread count
+    is set per window (``torch_threads`` applies when ``learn`` starts), so one model serves all counts.
     """
-    chunk = 100 * n_envs
     model = RecurrentMADDPG(
         "LstmPolicy",
         make_arrival_vec_env(n_envs, seed=seed, **ENV_KWARGS),
-        torch_threads=torch_threads,
+        torch_threads=1,
         device="cpu",
         seed=seed,
-        **{**QUICK_START, "learning_starts": chunk},
+        **{**QUICK_START, "learning_starts": TRAIN_FREQ * n_envs},
     )
-    model.learn(chunk + 1)
+    model.learn(TRAIN_FREQ * n_envs + 1)
     return model
 
 
-def measure(models: dict[tuple[int, int], RecurrentMADDPG], repeats: int) -> list[dict[str, Any]]:
+def measure(
+    models: dict[int, RecurrentMADDPG], thread_counts: list[int], repeats: int
+) -> list[dict[str, Any]]:
     """Steps per second of every (n_envs, thread count) over ``repeats`` round-robin windows."""
-    rates: dict[tuple[int, int], list[float]] = {config: [] for config in models}
+    rates: dict[tuple[int, int], list[float]] = {(n, t): [] for n in models for t in thread_counts}
     for repeat in range(repeats):
-        for config, model in models.items():
+        for config in rates:
+            model = models[config[0]]
+            model.torch_threads = config[1]
             start_steps, start = model.num_timesteps, time.perf_counter()
             model.learn(WINDOW_STEPS[config[0]], reset_num_timesteps=False)
             rates[config].append((model.num_timesteps - start_steps) / (time.perf_counter() - start))
             print(
                 f"  n_envs={config[0]:2d} threads={label(config[1]):>12} repeat {repeat}: "
-                f"{rates[config][-1]:7.0f} steps/s"
+                f"{rates[config][-1]:7.1f} steps/s"
             )
     results = []
     for (n_envs, threads), values in rates.items():
@@ -172,13 +180,12 @@ def main() -> None:
         },
         "conditions": {},
     }
-    configs = [(n_envs, threads) for n_envs in WINDOW_STEPS for threads in thread_counts]
-    models = {config: make_model(*config, args.seed) for config in configs}
+    models = {n_envs: make_model(n_envs, args.seed) for n_envs in WINDOW_STEPS}
     for condition, burners in (("quiet", 0), ("loaded", usable)):
         with cpu_burners(burners) as pids:
             print(f"{condition}: {burners} CPU burners {pids}, load average {os.getloadavg()[0]:.1f}")
             start_load = os.getloadavg()[0]
-            results = measure(models, args.repeats)
+            results = measure(models, thread_counts, args.repeats)
             report["conditions"][condition] = {
                 "cpu_burners": burners,
                 "load_average_1min_start": start_load,

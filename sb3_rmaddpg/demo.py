@@ -167,7 +167,10 @@ def plot_episode(episode: dict[str, Any], title: str, path: Path) -> None:
         colour = AGENT_COLOURS[agent % len(AGENT_COLOURS)] / 255
         talked = np.flatnonzero(sent[:, agent]) + 1
         dist_ax.plot(
-            steps, distances[:, agent], color=colour, label=f"agent {agent} ({len(talked)} messages)"
+            steps,
+            distances[:, agent],
+            color=colour,
+            label=f"agent {agent} ({len(talked)} message{'s' * (len(talked) != 1)})",
         )
         msg_ax.eventplot(talked, lineoffsets=agent, linelengths=0.7, colors=[colour])
     path_ax.set(title="trajectories (o start, * message delivered)", xlabel="x", ylabel="y", aspect="equal")

@@ -108,7 +108,7 @@ def threads_text(data: dict[str, Any]) -> str:
             [
                 str(r["n_envs"]),
                 f"{r['threads']}{' (torch default)' if r['torch_default'] else ''}",
-                f"{r['median_steps_per_s']:,.0f}",
+                f"{r['median_steps_per_s']:,.1f}",
                 f"{r['median_ratio_to_one_thread']:.2f}",
             ]
             for r in result["results"]
