@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "updates": model._n_updates,
         "episodes": model._episode_num,
         "train_seconds": round(train_seconds, 1),
-        "torch_threads": th.get_num_threads() if model.torch_threads is None else model.torch_threads,
+        "torch_threads": resolve_torch_threads(model.torch_threads, model.device) or th.get_num_threads(),
         "machine": {"usable_cpus": len(os.sched_getaffinity(0)), "load_average_1min": os.getloadavg()[0]},
         "evaluation": {
             name: {k: {"mean": float(v[k].mean()), "std": float(v[k].std())} for k in MEASURES}

@@ -140,7 +140,7 @@ def demo_summary_text(data: dict[str, Any]) -> str:
         ]
         for team, label in teams.items()
     ]
-    threads = data["torch_threads"]
+    threads = 1 if data["torch_threads"] == "auto" else data["torch_threads"]  # "auto" is 1 on CPU
     return "\n\n".join(
         [
             f"{data['label']}: ``python -m sb3_rmaddpg.demo`` ran {data['steps_run']:,} steps "
