@@ -14,7 +14,8 @@ from sb3_rmaddpg.envs import (
     make_arrival_vec_env,
     register_envs,
 )
-from sb3_rmaddpg.envs.arrival import STEP_SIZE, deliver_messages
+from sb3_rmaddpg.envs.arrival import STEP_SIZE
+from sb3_rmaddpg.envs.budget import deliver_messages
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env
 from sb3_rmaddpg.envs.rendering import render_frame
 

@@ -8,7 +8,8 @@ of :class:`ArrivalCore`.
 Timing within a step (the physical and verbal actions of step t are chosen together):
 
 1. every agent moves 0.04 along the axis its physical action names (no momentum, no walls);
-2. the communicate actions are spent from the team budget (:func:`deliver_messages`);
+2. the communicate actions are spent from the team budget (:class:`~sb3_rmaddpg.envs.budget.TeamBudget`, the
+   rule the communication wrapper for any PettingZoo env uses too);
 3. the reward is computed on the moved positions;
 4. the observation of t+1 is built: a delivered message is the sender's position *after* its move (as in the
    authors' code, where the message is read from the new state), so every field of an observation refers to
@@ -16,9 +17,10 @@ Timing within a step (the physical and verbal actions of step t are chosen toget
 """
 
 from collections.abc import Sequence
-from functools import cache
 
 import numpy as np
+
+from sb3_rmaddpg.envs.budget import TeamBudget, check_comm_budget, is_int
 
 #: Allowed values of ``observability``.
 OBSERVABILITIES = ("partial", "full")
@@ -37,10 +39,6 @@ _MOVE_X = STEP_SIZE * np.array([0.0, 1.0, -1.0, 0.0, 0.0])
 _MOVE_Y = STEP_SIZE * np.array([0.0, 0.0, 0.0, 1.0, -1.0])
 
 
-def _is_int(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
 def check_arrival_args(
     n_envs: int, n_agents: int, observability: str, comm_budget: int | None, max_steps: int, reward: str
 ) -> None:
@@ -50,15 +48,14 @@ def check_arrival_args(
 
     :raises ValueError: if any argument is outside its allowed values
     """
-    if not _is_int(n_envs) or n_envs < 1:
+    if not is_int(n_envs) or n_envs < 1:
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
-    if not _is_int(n_agents) or n_agents < 2:
+    if not is_int(n_agents) or n_agents < 2:
         raise ValueError(f"n_agents must be an int >= 2 (arrival needs a team), got {n_agents!r}")
     if observability not in OBSERVABILITIES:
         raise ValueError(f"observability must be one of {OBSERVABILITIES}, got {observability!r}")
-    if comm_budget is not None and (not _is_int(comm_budget) or comm_budget < 0):
-        raise ValueError(f"comm_budget must be an int >= 0 or None (unlimited), got {comm_budget!r}")
-    if not _is_int(max_steps) or max_steps < 1:
+    check_comm_budget(comm_budget)
+    if not is_int(max_steps) or max_steps < 1:
         raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
@@ -89,31 +86,6 @@ def check_actions(actions: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return actions
 
 
-@cache
-def _inclusive_count(n_agents: int) -> np.ndarray:
-    """Upper-triangular ones: ``wants @ this`` counts senders up to each agent (np.cumsum is slower here)."""
-    return np.triu(np.ones((n_agents, n_agents), dtype=np.int64))
-
-
-def deliver_messages(wants: np.ndarray, remaining: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """
-    The budget rule, in one place: which of this step's communicate actions the team's shared budget allows.
-
-    One communicate action by one agent is one message, delivered to every teammate. Budgets are counted in
-    whole messages, so a team never sends more than its budget and never drifts as a float would. When fewer
-    messages remain than agents want to send, the lowest agent indices send first (deterministic).
-
-    :param wants: bool ``(n_envs, n_agents)``, the agents that chose to communicate
-    :param remaining: int ``(n_envs,)`` messages left, or None for an unlimited budget
-    :return: bool ``(n_envs, n_agents)`` of delivered messages and int ``(n_envs,)`` of how many were sent
-    """
-    senders_so_far = wants @ _inclusive_count(wants.shape[1])
-    if remaining is None:
-        return wants, senders_so_far[:, -1]
-    sent = wants & (senders_so_far <= remaining[:, None])
-    return sent, np.minimum(senders_so_far[:, -1], remaining)
-
-
 class ArrivalCore:
     """
     The simultaneous-arrival task for ``n_envs`` independent teams, stepped together.
@@ -121,7 +93,8 @@ class ArrivalCore:
     State is stored feature-major, one contiguous row of length ``n_envs`` per number, because NumPy is
     several times faster on long rows than on the short agent and coordinate axes; an observation is then a
     single gather of rows. ``positions`` ``(n_envs, n_agents, 2)`` and ``goal`` ``(n_envs, 2)`` are writable
-    views of those rows, ``sent`` ``(n_envs, n_agents)`` marks the messages delivered in the last step. State
+    views of those rows, ``sent`` ``(n_envs, n_agents)`` marks the messages delivered in the last step and
+    ``budget`` (a :class:`~sb3_rmaddpg.envs.budget.TeamBudget`) counts the messages left and sent. State
     arrays change in place; what ``step`` returns is fresh. Call ``reset`` before the first ``step``.
 
     :param n_envs: number of independent envs
@@ -159,7 +132,7 @@ class ArrivalCore:
         self._x, self._y = slice(0, m), slice(m, 2 * m)
         self._goal_x, self._goal_y = 2 * m, 2 * m + 1
         self._messages = slice(2 * m + 2, 4 * m + 2)
-        self._budget = 4 * m + 2
+        self._budget_row = 4 * m + 2
         self._state = np.zeros((4 * m + 3, n_envs))
         self.positions = self._state[: 2 * m].reshape(2, m, n_envs).transpose(2, 1, 0)
         self.goal = self._state[self._goal_x : self._goal_y + 1].T
@@ -171,15 +144,14 @@ class ArrivalCore:
             [
                 [i, m + i, self._goal_x, self._goal_y]
                 + [row for j in range(m) if j != i for row in (slots + j, slots + m + j)]
-                + [self._budget]
+                + [self._budget_row]
                 for i in range(m)
             ]
         ).ravel()
         self._pairs = np.triu_indices(m, k=1)
 
         self.rngs = [np.random.default_rng() for _ in range(n_envs)]
-        self.remaining = None if comm_budget is None else np.zeros(n_envs, dtype=np.int64)
-        self.messages_sent = np.zeros(n_envs, dtype=np.int64)
+        self.budget = TeamBudget(n_envs, comm_budget)
         self.steps = np.zeros(n_envs, dtype=np.int64)
 
     def reset(
@@ -202,7 +174,7 @@ class ArrivalCore:
         indices = np.arange(self.n_envs) if env_indices is None else np.asarray(env_indices, dtype=np.intp)
         if seeds is None:
             seeds = [None] * len(indices)
-        elif _is_int(seeds):
+        elif is_int(seeds):
             seeds = [seeds + k for k in indices.tolist()]
         elif len(seeds) != len(indices):
             raise ValueError(f"seeds must hold one entry per reset env ({len(indices)}), got {len(seeds)}")
@@ -216,11 +188,9 @@ class ArrivalCore:
         self.positions[indices] = starts[:, 1:]
         self.sent[indices] = False
         self._state[self._messages, indices] = NO_MESSAGE
-        self.messages_sent[indices] = 0
+        self.budget.reset(indices)
         self.steps[indices] = 0
-        if self.remaining is not None:
-            self.remaining[indices] = self.comm_budget
-        self._state[self._budget] = self.budget_fraction()
+        self._state[self._budget_row] = self.budget.fraction()
         return self.observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -239,15 +209,12 @@ class ArrivalCore:
         state[self._x] += _MOVE_X.take(physical)
         state[self._y] += _MOVE_Y.take(physical)
 
-        self.sent, n_sent = deliver_messages(actions[..., 1] == 1, self.remaining)
-        self.messages_sent += n_sent
-        if self.remaining is not None:
-            self.remaining -= n_sent
+        self.sent = self.budget.spend(actions[..., 1] == 1)
         moved = state[: 2 * self.n_agents].reshape(2, self.n_agents, self.n_envs)
         messages = np.where(self.sent.T, moved, NO_MESSAGE)
         state[self._messages] = messages.reshape(2 * self.n_agents, self.n_envs)
-        budget_left = self.budget_fraction()
-        state[self._budget] = budget_left
+        budget_left = self.budget.fraction()
+        state[self._budget_row] = budget_left
         self.steps += 1
 
         dx = state[self._x] - state[self._goal_x]
@@ -262,20 +229,14 @@ class ArrivalCore:
             "team_dist": team_dist,
             "team_diff": team_diff,
             "budget_left": budget_left,
-            "messages_sent": self.messages_sent.copy(),
+            "messages_sent": self.budget.messages_sent.copy(),
         }
         return self.observe(), (-cost).astype(np.float32), self.steps >= self.max_steps, metrics
 
-    def budget_fraction(self) -> np.ndarray:
-        """
-        Remaining messages over the episode's budget, 1.0 at reset: the paper's observed budget ``b``.
-
-        A zero budget reads 0.0 (the paper: "no communication allowed, the budget is set to 0.0") and an
-        unlimited one always 1.0.
-        """
-        if self.remaining is None:
-            return np.ones(self.n_envs)
-        return self.remaining / max(self.comm_budget, 1)
+    @property
+    def remaining(self) -> np.ndarray | None:
+        """int ``(n_envs,)`` messages each team may still send this episode, None when unlimited."""
+        return self.budget.remaining
 
     def observe(self) -> np.ndarray:
         """

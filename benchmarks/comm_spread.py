@@ -1,0 +1,334 @@
+"""Do memory and messages pay on mpe2's simple_spread_v4 when agents cannot see each other?
+
+Each agent of ``simple_spread_v4`` sees the landmarks but, through
+:class:`~sb3_rmaddpg.envs.channel.HideObservation`, not its teammates (their relative positions and
+silent communication are dropped). Two conditions:
+
+* ``hidden``: nothing more, so an agent can only guess where its teammates go;
+* ``channel``: :class:`~sb3_rmaddpg.envs.channel.CommChannel` adds a budgeted channel whose message is the
+  sender's own position (``COMM_BUDGET`` messages per episode for the team).
+
+Four learners from the paper's comparison (the same definitions as ``benchmarks/paper``): MADDPG, MADDPG on 4
+stacked frames (SB3's ``VecFrameStack``), R-MADDPG, and the recurrent critic only. Each run trains with one
+torch thread, then its greedy policy plays the same fixed evaluation episodes (env seeds from
+``EVAL_SEED``) as every other run, and a random team plays them too for scale.
+
+A run's ``result.json`` is written last and atomically, so a killed sweep resumes where it stopped::
+
+    nice -n 10 python -m benchmarks.comm_spread --jobs 2     # train what is missing, then report
+    python -m benchmarks.comm_spread --report                # redraw from what is there
+
+Results go to ``benchmarks/results/comm_spread/``: ``raw/<run>/seed<k>/`` per run, ``results.csv``,
+``curves.png``, ``returns.png`` and ``REPORT.md`` (included in the docs' results).
+"""
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from functools import partial
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch as th
+from mpe2 import simple_spread_v4
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+
+import sb3_rmaddpg
+from benchmarks.paper.experiments import ARCHITECTURES, write_json
+from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
+from sb3_rmaddpg.common.evaluation import evaluate_metrics
+from sb3_rmaddpg.envs.channel import CommChannel, HideObservation, simple_spread_slices
+
+OUT = Path("benchmarks/results/comm_spread")
+N_AGENTS = 2
+MAX_CYCLES = 25
+COMM_BUDGET = 10
+CONDITIONS = ("hidden", "channel")
+ARCHS = ("maddpg", "maddpg-fs4", "rmaddpg", "critic")
+EVAL_SEED = 1_000_000
+EVAL_EPISODES = 50
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Training settings of every run, sized for a shared 2-core machine (see REPORT.md)."""
+
+    timesteps: int = 40_000
+    n_envs: int = 8
+    batch_size: int = 32
+    learning_starts: int = 2_000
+    # One training per episode of every env, 4 updates: one update per 2 collected episodes.
+    train_freq: int = MAX_CYCLES
+    gradient_steps: int = 4
+
+    @property
+    def tag(self) -> str:
+        return f"t{self.timesteps}-n{self.n_envs}-bs{self.batch_size}-g{self.gradient_steps}"
+
+
+def make_spread(channel: bool, render_mode: str | None = None) -> CommChannel | HideObservation:
+    """simple_spread_v4 with teammates hidden, and the budgeted channel if ``channel``."""
+    slices = simple_spread_slices(N_AGENTS)
+    env = simple_spread_v4.parallel_env(N=N_AGENTS, max_cycles=MAX_CYCLES, render_mode=render_mode)
+    env = HideObservation(env, {name: slices[name] for name in ("other agents", "communication")})
+    return CommChannel(env, comm_budget=COMM_BUDGET, message=slices["position"]) if channel else env
+
+
+def make_env(condition: str, arch: str, n_envs: int, seed: int) -> VecEnv:
+    env = make_multiagent_vec_env(partial(make_spread, condition == "channel"), n_envs=n_envs, seed=seed)
+    stack = ARCHITECTURES[arch].frame_stack
+    return VecFrameStack(env, stack) if stack > 1 else env
+
+
+def run_dir(root: Path, settings: Settings, condition: str, arch: str, seed: int) -> Path:
+    return root / "raw" / settings.tag / f"{condition}-{arch}" / f"seed{seed}"
+
+
+def evaluate(model: Any, condition: str, arch: str) -> dict[str, float | list[float]]:
+    """Greedy returns (mean over agents, summed over the episode) on the fixed evaluation episodes."""
+    env = make_env(condition, arch, 10, seed=EVAL_SEED)
+    metrics = evaluate_metrics(model, env, n_eval_episodes=EVAL_EPISODES, deterministic=True)
+    result: dict[str, float | list[float]] = {
+        "eval_return": float(metrics["reward"].mean()),
+        "eval_returns": metrics["reward"].tolist(),
+    }
+    if "messages_sent_last" in metrics:
+        result["eval_messages"] = float(metrics["messages_sent_last"].mean())
+    return result
+
+
+def train_run(condition: str, arch: str, seed: int, settings: Settings, root: Path) -> dict[str, Any]:
+    """Train, evaluate and write one run; ``result.json`` last."""
+    th.set_num_threads(1)
+    directory = run_dir(root, settings, condition, arch, seed)
+    directory.mkdir(parents=True, exist_ok=True)
+    spec = ARCHITECTURES[arch]
+    config = {
+        "condition": condition,
+        "arch": arch,
+        "label": spec.label,
+        "seed": seed,
+        "policy": spec.policy,
+        "policy_kwargs": spec.policy_kwargs,
+        "frame_stack": spec.frame_stack,
+        "env": {
+            "N": N_AGENTS,
+            "max_cycles": MAX_CYCLES,
+            "comm_budget": COMM_BUDGET if condition == "channel" else None,
+        },
+        "settings": asdict(settings),
+        "versions": {"sb3_rmaddpg": sb3_rmaddpg.__version__, "torch": th.__version__},
+    }
+    write_json(directory / "config.json", config)
+    start, cpu = time.perf_counter(), time.process_time()
+    kwargs = asdict(settings)
+    timesteps = kwargs.pop("timesteps")
+    kwargs.pop("n_envs")
+    model = RecurrentMADDPG(
+        spec.policy,
+        make_env(condition, arch, settings.n_envs, seed),
+        policy_kwargs=spec.policy_kwargs,
+        seed=seed,
+        buffer_size=timesteps,
+        **kwargs,
+    )
+    model.set_logger(configure(str(directory), ["csv"]))
+    model.learn(timesteps, log_interval=settings.n_envs * 4)
+    model.logger.close()
+    result = {
+        **config,
+        "timesteps": model.num_timesteps,
+        "n_updates": model._n_updates,
+        "train_return": float(np.mean([info["r"] for info in model.ep_info_buffer])),
+        **evaluate(model, condition, arch),
+        "train_cpu_s": time.process_time() - cpu,
+        "wall_clock_s": time.perf_counter() - start,
+    }
+    write_json(directory / "result.json", result)
+    return result
+
+
+class RandomTeam:
+    """Uniformly random actions, for the scale of the returns."""
+
+    def __init__(self, env: VecEnv) -> None:
+        self.env = env
+
+    def predict(self, obs: Any, state: Any, episode_start: Any, deterministic: bool) -> tuple[list, None]:
+        return [self.env.action_space.sample() for _ in range(self.env.num_envs)], None
+
+
+def random_return(root: Path) -> float:
+    """The random team's mean return on the evaluation episodes, computed once and kept."""
+    path = root / "random.json"
+    if not path.is_file():
+        env = make_env("hidden", "maddpg", 10, seed=EVAL_SEED)
+        env.action_space.seed(0)
+        metrics = evaluate_metrics(RandomTeam(env), env, n_eval_episodes=EVAL_EPISODES)
+        write_json(path, {"eval_return": float(metrics["reward"].mean())})
+    return json.loads(path.read_text())["eval_return"]
+
+
+def sweep(settings: Settings, root: Path, seeds: int, jobs: int) -> None:
+    """Every missing run, seed by seed (a cut-short sweep holds whole comparisons of its first seeds)."""
+    todo = [
+        (condition, arch, seed)
+        for seed in range(seeds)
+        for condition in CONDITIONS
+        for arch in ARCHS
+        if not (run_dir(root, settings, condition, arch, seed) / "result.json").is_file()
+    ]
+    print(f"{len(todo)} runs to train", flush=True)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(train_run, *run, settings, root): run for run in todo}
+        for future in as_completed(futures):
+            result = future.result()
+            print(
+                f"done {futures[future]}: greedy return {result['eval_return']:.1f} "
+                f"({result['wall_clock_s']:.0f} s)",
+                flush=True,
+            )
+
+
+def load_results(root: Path, settings: Settings) -> pd.DataFrame:
+    rows = [
+        json.loads(p.read_text()) for p in sorted((root / "raw" / settings.tag).glob("*/seed*/result.json"))
+    ]
+    return pd.DataFrame(rows)
+
+
+def load_curves(root: Path, settings: Settings) -> pd.DataFrame:
+    frames = []
+    for path in sorted((root / "raw" / settings.tag).glob("*/seed*/progress.csv")):
+        if not (path.parent / "result.json").is_file():
+            continue
+        config = json.loads((path.parent / "config.json").read_text())
+        curve = pd.read_csv(path)[["time/total_timesteps", "rollout/ep_rew_mean"]].dropna()
+        frames.append(curve.assign(condition=config["condition"], arch=config["arch"], seed=config["seed"]))
+    return pd.concat(frames) if frames else pd.DataFrame()
+
+
+def select(frame: pd.DataFrame, arch: str, condition: str) -> pd.DataFrame:
+    return frame[(frame["arch"] == arch) & (frame["condition"] == condition)]
+
+
+def results_table(results: pd.DataFrame, random: float) -> str:
+    """Markdown: greedy return mean ± std over seeds, per learner and condition, and the channel's gain."""
+    lines = [
+        "| learner | hidden | channel | channel - hidden | messages / episode | seeds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for arch in ARCHS:
+        cells, means = [], {}
+        for condition in CONDITIONS:
+            values = select(results, arch, condition)["eval_return"]
+            means[condition] = values.mean()
+            cells.append(f"{values.mean():.1f} ± {values.std(ddof=0):.1f}" if len(values) else "-")
+        messages = select(results, arch, "channel").get("eval_messages")
+        n_seeds = results[results["arch"] == arch].groupby("condition").size().to_dict()
+        gain = means["channel"] - means["hidden"]
+        sent = messages.mean() if messages is not None and len(messages) else float("nan")
+        lines.append(
+            f"| {ARCHITECTURES[arch].label} | {cells[0]} | {cells[1]} | {gain:+.1f} | {sent:.1f} | "
+            f"{n_seeds.get('hidden', 0)} / {n_seeds.get('channel', 0)} |"
+        )
+    lines.append(f"| random team | {random:.1f} | {random:.1f} | | | |")
+    return "\n".join(lines)
+
+
+def plot(results: pd.DataFrame, curves: pd.DataFrame, root: Path) -> None:
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, condition in zip(axes, CONDITIONS):
+        for arch in ARCHS:
+            part = select(curves, arch, condition)
+            if part.empty:
+                continue
+            mean = (
+                part.groupby("time/total_timesteps")["rollout/ep_rew_mean"].agg(["mean", "std"]).reset_index()
+            )
+            colour = ARCHITECTURES[arch].colour
+            ax.plot(mean["time/total_timesteps"], mean["mean"], label=ARCHITECTURES[arch].label, color=colour)
+            ax.fill_between(
+                mean["time/total_timesteps"],
+                mean["mean"] - mean["std"],
+                mean["mean"] + mean["std"],
+                color=colour,
+                alpha=0.15,
+            )
+        ax.set_title(
+            f"{condition}: teammates hidden" + (f", {COMM_BUDGET} messages" if condition == "channel" else "")
+        )
+        ax.set_xlabel("timesteps")
+    axes[0].set_ylabel("training return (exploring, last 100 episodes)")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(root / "curves.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, arch in enumerate(ARCHS):
+        for j, condition in enumerate(CONDITIONS):
+            values = select(results, arch, condition)["eval_return"]
+            x = k + 0.2 * (2 * j - 1)
+            ax.scatter(
+                np.full(len(values), x), values, color=ARCHITECTURES[arch].colour, marker="os"[j], alpha=0.7
+            )
+            if len(values):
+                ax.hlines(values.mean(), x - 0.08, x + 0.08, color="black")
+    ax.set_xticks(range(len(ARCHS)), [ARCHITECTURES[arch].label for arch in ARCHS], fontsize=8)
+    ax.set_ylabel("greedy return, 50 fixed episodes")
+    ax.set_title("circles: hidden, squares: channel; bars: seed means")
+    fig.tight_layout()
+    fig.savefig(root / "returns.png", dpi=120)
+    plt.close(fig)
+
+
+def report(settings: Settings, root: Path) -> None:
+    """results.csv, the figures and REPORT.md from the finished runs."""
+    results, curves = load_results(root, settings), load_curves(root, settings)
+    if results.empty:
+        print("no finished runs yet")
+        return
+    results.drop(columns=["eval_returns"]).to_csv(root / "results.csv", index=False)
+    plot(results, curves, root)
+    table = results_table(results, random_return(root))
+    cpu = results["train_cpu_s"].median()
+    (root / "REPORT.md").write_text(
+        f"Generated by `python -m benchmarks.comm_spread` from {len(results)} finished runs "
+        f"(median {cpu / 60:.1f} CPU-minutes of training each).\n\n"
+        f"simple_spread_v4 with N={N_AGENTS}, max_cycles={MAX_CYCLES}; teammates hidden; the channel allows "
+        f"{COMM_BUDGET} messages per episode for the team, each the sender's position. Settings: "
+        f"`{json.dumps(asdict(settings))}`.\n\n"
+        f"Greedy return (the agents' mean reward summed over the episode; higher is better) on "
+        f"{EVAL_EPISODES} fixed episodes, mean ± std over seeds:\n\n{table}\n\n"
+        "![training curves](curves.png)\n\n![greedy returns](returns.png)\n"
+    )
+    print(table)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.comm_spread", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--seeds", type=int, default=4, help="seeds 0..N-1 of every learner and condition")
+    parser.add_argument("--timesteps", type=int, default=Settings.timesteps, help="training steps per run")
+    parser.add_argument("--jobs", type=int, default=1, help="runs trained in parallel processes")
+    parser.add_argument("--out", type=Path, default=OUT, help="where results go")
+    parser.add_argument("--report", action="store_true", help="only redraw from the finished runs")
+    args = parser.parse_args(argv)
+    settings = Settings(timesteps=args.timesteps)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.report:
+        sweep(settings, args.out, args.seeds, args.jobs)
+    report(settings, args.out)
+
+
+if __name__ == "__main__":
+    main()
