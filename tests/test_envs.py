@@ -1,4 +1,5 @@
-"""Tests of the simultaneous-arrival env: budget rule, observations, reward, seeding and the three views."""
+"""Tests of the simultaneous-arrival env: observations, reward, seeding and the three views (its budget rule
+is tested in test_budget.py, together with the communication wrapper's)."""
 
 import gymnasium as gym
 import numpy as np
@@ -15,7 +16,6 @@ from sb3_rmaddpg.envs import (
     register_envs,
 )
 from sb3_rmaddpg.envs.arrival import STEP_SIZE
-from sb3_rmaddpg.envs.budget import deliver_messages
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env
 from sb3_rmaddpg.envs.rendering import render_frame
 
@@ -34,59 +34,6 @@ def joint_actions(physical: int | list[int], verbal: int | list[int], n_envs: in
 def message_slots(obs: np.ndarray) -> np.ndarray:
     """Teammate slots of ``(..., n_agents, obs_dim)`` observations as ``(..., n_agents, n_agents - 1, 2)``."""
     return obs[..., 4:-1].reshape(*obs.shape[:-1], -1, 2)
-
-
-def test_deliver_messages_lowest_index_first():
-    wants = np.array([[True, True, True], [False, True, True], [True, True, True], [True, False, True]])
-    sent, n_sent = deliver_messages(wants, np.array([1, 1, 0, 5]))
-    expected = [[True, False, False], [False, True, False], [False, False, False], [True, False, True]]
-    np.testing.assert_array_equal(sent, expected)
-    np.testing.assert_array_equal(n_sent, [1, 1, 0, 2])
-    unlimited, n_unlimited = deliver_messages(wants, None)
-    np.testing.assert_array_equal(unlimited, wants)
-    np.testing.assert_array_equal(n_unlimited, [3, 2, 3, 2])
-
-
-@pytest.mark.parametrize("comm_budget", [0, 1, 20, None])
-def test_budget_over_an_always_communicating_episode(comm_budget):
-    core = ArrivalCore(2, comm_budget=comm_budget)
-    obs = core.reset(seeds=0)
-    np.testing.assert_array_equal(obs[..., -1], 0.0 if comm_budget == 0 else 1.0)
-    previous_sent = 0
-    for t in range(1, core.max_steps + 1):
-        obs, _, _, metrics = core.step(joint_actions(NONE, TALK, n_envs=2))
-        expected_sent = 2 * t if comm_budget is None else min(2 * t, comm_budget)
-        np.testing.assert_array_equal(metrics["messages_sent"], expected_sent)
-        if comm_budget is None:
-            expected_left = 1.0
-        else:
-            expected_left = (comm_budget - expected_sent) / comm_budget if comm_budget else 0.0
-        np.testing.assert_array_equal(metrics["budget_left"], expected_left)
-        # The observation shows the budget after this step's messages.
-        np.testing.assert_array_equal(obs[..., -1], np.float32(expected_left))
-        # With two agents, each delivered message fills exactly one teammate slot.
-        delivered = (message_slots(obs) != -1).all(axis=-1).sum(axis=(1, 2))
-        np.testing.assert_array_equal(delivered, expected_sent - previous_sent)
-        previous_sent = expected_sent
-
-
-def test_simultaneous_senders_with_one_message_left():
-    core = ArrivalCore(1, n_agents=3, comm_budget=3)
-    core.reset(seeds=1)
-    core.step(joint_actions(NONE, [TALK, TALK, SILENT], n_agents=3))
-    assert core.remaining[0] == 1
-    obs, _, _, metrics = core.step(joint_actions(PLUS_X, TALK, n_agents=3))
-    slots = message_slots(obs[0])
-    # Only agent 0 got its message out: agents 1 and 2 see it in their first slot, nothing else arrives.
-    np.testing.assert_array_equal(slots[1, 0], obs[0, 0, :2])
-    np.testing.assert_array_equal(slots[2, 0], obs[0, 0, :2])
-    np.testing.assert_array_equal(slots[0], -1.0)
-    np.testing.assert_array_equal(slots[1, 1], -1.0)
-    np.testing.assert_array_equal(slots[2, 1], -1.0)
-    assert core.remaining[0] == 0 and metrics["messages_sent"][0] == 3 and metrics["budget_left"][0] == 0.0
-    obs, _, _, metrics = core.step(joint_actions(NONE, TALK, n_agents=3))
-    np.testing.assert_array_equal(message_slots(obs), -1.0)
-    assert core.remaining[0] == 0 and metrics["messages_sent"][0] == 3
 
 
 def test_partial_message_is_the_senders_position_after_its_move():
