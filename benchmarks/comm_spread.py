@@ -60,10 +60,10 @@ EVAL_EPISODES = 50
 class Settings:
     """Training settings of every run, sized for a shared 2-core machine (see REPORT.md)."""
 
-    timesteps: int = 40_000
+    timesteps: int = 12_000
     n_envs: int = 8
     batch_size: int = 32
-    learning_starts: int = 2_000
+    learning_starts: int = 1_000
     # One training per episode of every env, 4 updates: one update per 2 collected episodes.
     train_freq: int = MAX_CYCLES
     gradient_steps: int = 4

@@ -119,6 +119,7 @@ def test_the_tutorials_code_is_found():
         "predict",
         "callbacks",
         "pettingzoo",
+        "communication",
         "zoo",
         "reproduce",
     } <= with_code

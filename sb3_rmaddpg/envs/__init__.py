@@ -1,6 +1,8 @@
-"""The simultaneous-arrival task as a batched core and its Gymnasium, PettingZoo and SB3 VecEnv views."""
+"""The simultaneous-arrival task as a batched core and its Gymnasium, PettingZoo and SB3 VecEnv views, and the
+budgeted communication and partial-observation wrappers for any PettingZoo env."""
 
 from sb3_rmaddpg.envs.arrival import ArrivalCore
+from sb3_rmaddpg.envs.channel import CommChannel, HideObservation
 from sb3_rmaddpg.envs.gym_arrival import ENV_ID, SimultaneousArrivalEnv, register_envs
 from sb3_rmaddpg.envs.vec_env import ArrivalVecEnv, make_arrival_vec_env
 
@@ -8,6 +10,8 @@ __all__ = [
     "ENV_ID",
     "ArrivalCore",
     "ArrivalVecEnv",
+    "CommChannel",
+    "HideObservation",
     "SimultaneousArrivalEnv",
     "make_arrival_vec_env",
     "register_envs",
