@@ -140,6 +140,7 @@ class CommChannel(BaseParallelWrapper):
         self._base_action_spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
         self._action_spaces = {agent: self._combined(agent) for agent in env.possible_agents}
         content = {agent: self._content_bounds(agent) for agent in env.possible_agents}
+        self._slot_widths = {agent: 1 + len(low) for agent, (low, _) in content.items()}
         self._spaces = {}
         for i, agent in enumerate(env.possible_agents):
             box = _box_of(env, agent, "CommChannel")
@@ -226,10 +227,7 @@ class CommChannel(BaseParallelWrapper):
         return out
 
     def _silence(self) -> None:
-        self._slots = {
-            agent: np.zeros(1 + len(self._content_bounds(agent)[0]), dtype=np.float32)
-            for agent in self.env.possible_agents
-        }
+        self._slots = {agent: np.zeros(width, dtype=np.float32) for agent, width in self._slot_widths.items()}
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -259,7 +257,7 @@ class CommChannel(BaseParallelWrapper):
             "messages_sent": int(self.budget.messages_sent[0]),
             "budget_left": float(self.budget.fraction()[0]),
         }
-        infos = {agent: {**infos.get(agent, {}), **metrics} for agent in obs}
+        infos = {agent: {**info, **metrics} for agent, info in infos.items()}
         return self._observe(obs), rewards, terminations, truncations, infos
 
     def delivered(self, observation: np.ndarray, agent: str) -> dict[str, np.ndarray]:
@@ -271,7 +269,7 @@ class CommChannel(BaseParallelWrapper):
         offset = int(np.prod(_box_of(self.env, agent, "CommChannel").shape))
         messages = {}
         for sender in self._teammates(i):
-            width = 1 + len(self._content_bounds(sender)[0])
+            width = self._slot_widths[sender]
             slot = np.asarray(observation)[offset : offset + width]
             if slot[0] > 0:
                 messages[sender] = slot[1:]
