@@ -15,7 +15,7 @@ torch thread, then its greedy policy plays the same fixed evaluation episodes (e
 
 A run's ``result.json`` is written last and atomically, so a killed sweep resumes where it stopped::
 
-    nice -n 10 python -m benchmarks.comm_spread --jobs 2     # train what is missing, then report
+    nice -n 10 python -m benchmarks.comm_spread --jobs 8     # train what is missing, then report
     python -m benchmarks.comm_spread --report                # redraw from what is there
 
 Results go to ``benchmarks/results/comm_spread/``: ``raw/<run>/seed<k>/`` per run, ``results.csv``,
