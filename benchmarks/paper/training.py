@@ -45,8 +45,16 @@ from sb3_rmaddpg.common.utils import write_atomically
 RESULT_FORMAT = 2
 
 
-#: The batched core's arrays that change during a run (``positions`` and ``goal`` are views of ``_state``).
-CORE_ARRAYS = ("_state", "sent", "remaining", "messages_sent", "steps")
+def core_arrays(core: Any) -> dict[str, np.ndarray | None]:
+    """The batched core's arrays that change during a run (``positions`` and ``goal`` are views of
+    ``_state``; the budget's counts live in its ``TeamBudget``; ``remaining`` is None when unlimited)."""
+    return {
+        "_state": core._state,
+        "sent": core.sent,
+        "steps": core.steps,
+        "remaining": core.budget.remaining,
+        "messages_sent": core.budget.messages_sent,
+    }
 
 
 def frame_stack_of(env: VecEnv) -> VecFrameStack | None:
@@ -60,7 +68,7 @@ def env_state(env: VecEnv) -> dict[str, Any]:
     the core itself: a pickled core would lose the views that tie ``positions`` to its state) and, when
     frames are stacked, the stack."""
     core = env.unwrapped.core  # type: ignore[attr-defined]
-    state: dict[str, Any] = {name: copy.deepcopy(getattr(core, name)) for name in CORE_ARRAYS}
+    state: dict[str, Any] = {name: copy.deepcopy(value) for name, value in core_arrays(core).items()}
     state["rngs"] = [rng.bit_generator.state for rng in core.rngs]
     stack = frame_stack_of(env)
     if stack is not None:
@@ -71,8 +79,7 @@ def env_state(env: VecEnv) -> dict[str, Any]:
 def restore_env_state(env: VecEnv, state: dict[str, Any]) -> None:
     """Put ``state`` back into ``env``'s own arrays, in place."""
     core = env.unwrapped.core  # type: ignore[attr-defined]
-    for name in CORE_ARRAYS:
-        value = getattr(core, name)
+    for name, value in core_arrays(core).items():
         if isinstance(value, np.ndarray):
             value[...] = state[name]
     for rng, rng_state in zip(core.rngs, state["rngs"]):
