@@ -65,8 +65,7 @@ def plan_learn(
 
 def announce_plan(model: Any, requested: int, total_timesteps: int) -> LearnPlan | None:
     """Warn when ``model.learn(requested)`` will end before training starts; at ``verbose >= 1``, say how
-    many steps it really runs. Train frequencies counted in episodes have no plan (lengths vary), and
-    ``gradient_steps=0`` asks for no update, so it gets no warning.
+    many steps it really runs. Train frequencies counted in episodes have no plan (lengths vary).
 
     :param model: an SB3 off-policy algorithm, inside ``_setup_learn``
     :param total_timesteps: the absolute step count it runs to
@@ -80,7 +79,7 @@ def announce_plan(model: Any, requested: int, total_timesteps: int) -> LearnPlan
     )
     envs = f"each of {n_envs} envs" if n_envs > 1 else "the env"
     chunks = f"whole rollouts of train_freq={freq.frequency} steps of {envs}"
-    if plan.updates == 0 and plan.end > plan.start and model.gradient_steps != 0:  # 0: asked for none
+    if plan.updates == 0 and plan.end > plan.start:
         warnings.warn(
             f"learn(total_timesteps={requested}) will make no updates: it runs {plan.end - plan.start:,} "
             f"steps ({chunks}), and training starts only once more than learning_starts={starts:,} steps "
