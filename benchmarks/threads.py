@@ -122,12 +122,13 @@ def plot(report: dict[str, Any], path: Path) -> None:
     for ax, n_envs in zip(axes, WINDOW_STEPS):
         for offset, (condition, data) in zip((-0.2, 0.2), report["conditions"].items()):
             rows = [r for r in data["results"] if r["n_envs"] == n_envs]
+            load = data["load_average_1min_start"]
             xs = [i + offset for i in range(len(rows))]
             ax.bar(
                 xs,
                 [r["median_steps_per_s"] for r in rows],
                 width=0.4,
-                label=f"{condition} (load {data['load_average_1min_start']:.1f})",
+                label=f"{condition}: {data['cpu_burners']} CPU burners, load {load:.1f}",
             )
             for x, r in zip(xs, rows):
                 ax.text(
@@ -148,7 +149,8 @@ def plot(report: dict[str, Any], path: Path) -> None:
             ylabel="env steps per second (higher is better)",
         )
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8, title="condition (1-min load avg at start)", title_fontsize=8)
+        ax.set_ylim(top=ax.get_ylim()[1] * 1.3)  # room for the legend above the bars
+    axes[0].legend(fontsize=8, title="condition (1-min load avg before burners)", title_fontsize=8, ncols=2)
     fig.suptitle("Training speed by torch thread count (labels: ratio to 1 thread, same round)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
