@@ -37,7 +37,7 @@ class Architecture:
 
     label: str
     policy: str
-    policy_kwargs: dict[str, bool] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
     frame_stack: int = 1
     colour: str = "black"
 
@@ -49,6 +49,16 @@ ARCHITECTURES = {
     "actor": Architecture("recurrent actor", "LstmPolicy", {"recurrent_critic": False}, colour="tab:orange"),
     "critic": Architecture("recurrent critic", "LstmPolicy", {"recurrent_actor": False}, colour="tab:blue"),
     "rmaddpg": Architecture("R-MADDPG", "LstmPolicy", colour="tab:green"),
+    # The buffer storing the Gumbel-softmax sample rather than the executed one-hot action (issue 11).
+    "critic-soft": Architecture(
+        "recurrent critic, soft stored actions",
+        "LstmPolicy",
+        {"recurrent_actor": False, "stored_actions": "soft"},
+        colour="tab:cyan",
+    ),
+    "rmaddpg-soft": Architecture(
+        "R-MADDPG, soft stored actions", "LstmPolicy", {"stored_actions": "soft"}, colour="tab:olive"
+    ),
 }
 
 #: Replay options compared on R-MADDPG: whole episodes (the default) or 25-step sequences whose
@@ -235,6 +245,12 @@ EXPERIMENTS: dict[str, list[Config]] = {
     "decisive": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")]
     + [Config("maddpg", "full", 20)],
     "n-agents": [Config(arch, "partial", 20, n_agents=n) for n in (3, 4) for arch in ("maddpg", "critic")],
+    # Issue 11: the partial-observation learners retrained with the replayed-history critic (compared with
+    # the committed runs by benchmarks.critic_fix_compare), and the stored action encodings.
+    "critic-fix": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")],
+    "action-encoding": [
+        Config(arch, "partial", 20) for arch in ("critic", "rmaddpg", "critic-soft", "rmaddpg-soft")
+    ],
 }
 #: Experiments run with the authors' reward (their code's, not the paper's equation), and their settings
 #: where they are not :data:`DEFAULT_SETTINGS`.
