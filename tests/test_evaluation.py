@@ -1,0 +1,74 @@
+"""``evaluate_metrics`` on a scripted env: episode counts per env, returns, info means and last values, and
+the recurrent state and episode starts handed to ``predict`` as SB3's ``evaluate_policy`` hands them."""
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_rmaddpg.common.evaluation import evaluate_metrics
+
+
+class Countdown(gym.Env):
+    """Episodes of ``length`` steps; reward = the step's index; info: the index, its square and a flag."""
+
+    observation_space = spaces.Box(-1.0, 1.0, shape=(1,))
+    action_space = spaces.Discrete(2)
+
+    def __init__(self, length: int) -> None:
+        self.length, self.t = length, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int):
+        self.t += 1
+        info = {"index": float(self.t), "square": self.t**2, "success": self.t == self.length}
+        return np.zeros(1, np.float32), float(self.t), self.t == self.length, False, info
+
+
+class Recorder:
+    """A 'model' that counts its calls in the state and records what it was handed."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Any, np.ndarray]] = []
+
+    def predict(self, obs, state, episode_start, deterministic):
+        self.calls.append((state, episode_start.copy()))
+        n_envs = len(obs)
+        return np.zeros(n_envs, dtype=int), (0 if state is None else state + 1)
+
+
+def test_metrics_are_per_episode_means_and_last_values() -> None:
+    env = DummyVecEnv([lambda: Countdown(3), lambda: Countdown(5)])
+    results = evaluate_metrics(Recorder(), env, n_eval_episodes=5)
+    # SB3's split: env i runs (n + i) // n_envs episodes, here 2 and 3.
+    assert sorted(results["length"].tolist()) == [3, 3, 5, 5, 5]
+    by_length = {int(n): i for i, n in enumerate(results["length"])}
+    three, five = by_length[3], by_length[5]
+    assert results["reward"][three] == 1 + 2 + 3 and results["reward"][five] == 15
+    assert results["index"][three] == 2.0 and results["index"][five] == 3.0
+    assert results["square"][five] == (1 + 4 + 9 + 16 + 25) / 5
+    assert results["index_last"][three] == 3.0 and results["square_last"][five] == 25
+    assert "success" not in results  # flags are not metrics
+    assert set(results) == {"reward", "length", "index", "square", "index_last", "square_last"}
+
+
+def test_state_is_carried_and_episode_starts_mark_new_episodes() -> None:
+    env = DummyVecEnv([lambda: Countdown(2), lambda: Countdown(3)])
+    model = Recorder()
+    evaluate_metrics(model, env, n_eval_episodes=2)
+    states = [state for state, _ in model.calls]
+    assert states == [None, 0, 1]  # each call gets the state the previous one returned
+    starts = np.array([start for _, start in model.calls])
+    # First step of every env, then env 0 again after its 2-step episode ended.
+    assert starts.tolist() == [[True, True], [False, False], [True, False]]
+
+
+def test_more_envs_than_episodes_counts_only_what_was_asked() -> None:
+    env = DummyVecEnv([lambda: Countdown(2)] * 3)
+    results = evaluate_metrics(Recorder(), env, n_eval_episodes=2)
+    assert len(results["reward"]) == 2 and all(len(v) == 2 for v in results.values())
