@@ -38,15 +38,11 @@ def test_critic_loss_uses_the_td_target(variant, terminate, monkeypatch):
     with th.no_grad():
         policy.critic.head.weight.zero_()
         policy.critic.head.bias.fill_(ONLINE_Q)
-    online_q_values = policy.q_values
 
-    def q_values(obs, actions, state, target=False):
-        if not target:
-            return online_q_values(obs, actions, state)
-        q = obs[..., 1].expand(policy.joint.n_agents, *obs.shape[:-1])  # the t of every agent's input
-        return q, state
+    def next_q_values(obs, actions, next_obs, next_actions, state):
+        return next_obs[..., 1].expand(policy.joint.n_agents, *next_obs.shape[:-1])  # the t of the input
 
-    monkeypatch.setattr(policy, "q_values", q_values)
+    monkeypatch.setattr(policy, "next_q_values", next_q_values)
     np.random.seed(0)
     data = model.replay_buffer.sample(16)
     critic_loss, _ = model._update(data)

@@ -71,23 +71,37 @@ class GroupLSTM(nn.Module):
         out, h, c = (th.stack(parts) for parts in zip(*runs))
         return out, (h, c)
 
+    def hidden_gates(self, h: th.Tensor) -> th.Tensor:
+        """``h W_hh`` of states ``(members, ..., hidden)`` -> ``(members, ..., 4 * hidden)``."""
+        weight = self.weight_hh.expand(len(h), -1, -1)
+        return th.bmm(h.reshape(len(h), -1, h.shape[-1]), weight).view(*h.shape[:-1], -1)
+
+    def step(self, x: th.Tensor, hidden_gates: th.Tensor, c: th.Tensor) -> th.Tensor:
+        """One LSTM step of independent rows: the output ``h`` ``(members, rows, hidden)`` from the input
+        ``x`` ``(members, rows, in)``, the state's :meth:`hidden_gates` and cell state ``c``.
+
+        Elementwise torch ops, not the kernel: batched over members, and its backward (the policy loss's)
+        costs a fraction of the kernel's for a one-step sequence.
+        """
+        i, f, g, o = th.add(self.input_proj(x), hidden_gates).chunk(4, dim=-1)
+        c = th.sigmoid(f) * c + th.sigmoid(i) * th.tanh(g)
+        return th.sigmoid(o) * th.tanh(c)
+
     @th.no_grad()
-    def cell_states(self, x: th.Tensor, outputs: th.Tensor, state: LSTMState) -> th.Tensor:
+    def cell_states(
+        self, x: th.Tensor, outputs: th.Tensor, state: LSTMState, hidden_gates: th.Tensor | None = None
+    ) -> th.Tensor:
         """The cell state after every step ``(members, batch, time, hidden)``, without gradient.
 
         The kernel returns only the last one; the outputs fix every step's gates, so one matmul gives them
         all and only the elementwise ``c_t = f_t * c_{t-1} + i_t * g_t`` is left to loop over.
+        ``hidden_gates``: :meth:`hidden_gates` of the state before every step, if the caller has them.
         """
         members, batch, steps, _ = x.shape
-        h_before = th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2).reshape(
-            members, batch * steps, -1
-        )
-        gates = th.baddbmm(
-            self.input_proj(x.reshape(members, batch * steps, -1)),
-            h_before,
-            self.weight_hh.expand(members, -1, -1),
-        )
-        i, f, g, _ = gates.view(members, batch, steps, -1).chunk(4, dim=-1)
+        if hidden_gates is None:
+            hidden_gates = self.hidden_gates(th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2))
+        gates = self.input_proj(x.reshape(members, batch * steps, -1)).view(members, batch, steps, -1)
+        i, f, g, _ = gates.add_(hidden_gates).chunk(4, dim=-1)
         c, cells = state[1], []
         for f_t, new_t in zip(th.sigmoid(f).unbind(dim=2), (th.sigmoid(i) * th.tanh(g)).unbind(dim=2)):
             c = th.addcmul(new_t, f_t, c)
@@ -144,6 +158,35 @@ class GroupNet(nn.Module):
             return self._per_step(self.head, features), (empty, empty)
         outputs, _ = self.lstm(features, state)
         return self._per_step(self.head, outputs), (outputs, self.lstm.cell_states(features, outputs, state))
+
+    def step(self, x: th.Tensor, state: LSTMState) -> th.Tensor:
+        """One step of independent rows: ``x`` ``(members, rows, in)`` from ``state`` ``(members, rows,
+        hidden)`` -> ``(members, rows, out)``; the new state is not kept."""
+        features = self.body(x)
+        if self.lstm is not None:
+            features = self.lstm.step(features, self.lstm.hidden_gates(state[0]), state[1])
+        return self.head(features)
+
+    @th.no_grad()
+    def branch(self, x: th.Tensor, x_next: th.Tensor, state: LSTMState) -> th.Tensor:
+        """Unroll over ``x`` ``(members, batch, time, in)`` and take ``x_next[:, :, t]`` one step from the
+        state after step ``t``: ``(members, batch, time, out)``, without gradient.
+
+        :meth:`unroll` then :meth:`step` compute the same; here the ``h W_hh`` of every state serves both
+        the cell states (before each step) and the branches (after it).
+        """
+        if self.lstm is None:
+            return self._per_step(self.head, self._per_step(self.body, x_next))
+        features = self._per_step(self.body, x)
+        outputs, _ = self.lstm(features, state)
+        hidden_gates = self.lstm.hidden_gates(th.cat([state[0].unsqueeze(2), outputs], dim=2))
+        cells = self.lstm.cell_states(features, outputs, state, hidden_gates[:, :, :-1])
+        members, batch, steps, _ = x.shape
+        rows = (members, batch * steps, -1)
+        h = self.lstm.step(
+            self.body(x_next.reshape(rows)), hidden_gates[:, :, 1:].reshape(rows), cells.view(rows)
+        )
+        return self.head(h).view(members, batch, steps, -1)
 
     def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
         """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the final state."""

@@ -269,19 +269,21 @@ class RMADDPGPolicy(BasePolicy):
         q, states = critic.unroll(self._critic_input(obs, actions), state)
         return q.squeeze(-1), states
 
-    def critic_history(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> LSTMState:
-        """Each critic's state after every replayed step (:meth:`critic_unroll`); free without recurrence."""
-        if not self.recurrent_critic:
-            empty = obs.new_zeros(self.joint.n_agents, *obs.shape[:2], 0)
-            return empty, empty
-        return self.critic_unroll(obs, actions, state, target)[1]
-
-    def q_step(
-        self, obs: th.Tensor, actions: th.Tensor, states: LSTMState, target: bool = False
+    def next_q_values(
+        self, obs: th.Tensor, actions: th.Tensor, next_obs: th.Tensor, next_actions: th.Tensor, state: LSTMState
     ) -> th.Tensor:
-        """Every critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from ``states[..., t, :]``.
+        """The target critics' value of step ``t``'s ``(next_obs, next_actions)`` one LSTM step from the
+        state after the replayed step ``t`` of ``(obs, actions)`` (unrolled from ``state``), for every ``t``
+        at once: the TD targets' values, without gradient. Inputs are shaped as in :meth:`q_values`.
+
+        :return: Q-values ``(n_agents, batch, time)``.
+        """
+        x, x_next = self._critic_input(obs, actions), self._critic_input(next_obs, next_actions)
+        return self.critic_target.branch(x, x_next, state).squeeze(-1)
+
+    def q_step(self, obs: th.Tensor, actions: th.Tensor, states: LSTMState) -> th.Tensor:
+        """Every online critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from
+        ``states[..., t, :]``.
 
         All steps go at once, time folded into the batch: ``obs`` ``(batch, time, obs_dim)``, ``actions`` as
         in :meth:`q_values`, ``states`` ``(n_agents, batch, time, hidden)``. So only the last action of a
@@ -289,14 +291,11 @@ class RMADDPGPolicy(BasePolicy):
 
         :return: Q-values ``(n_agents, batch, time)``.
         """
-        batch, steps = obs.shape[:2]
-
-        def fold(x: th.Tensor) -> th.Tensor:
-            return x.reshape(*x.shape[:-3], batch * steps, 1, x.shape[-1])
-
-        h, c = (s.reshape(s.shape[0], batch * steps, -1) for s in states)
-        q, _ = self.q_values(fold(obs), fold(actions), (h, c), target)
-        return q.view(-1, batch, steps)
+        x = self._critic_input(obs, actions)
+        n_agents, batch, steps, _ = x.shape
+        rows = (n_agents, batch * steps, -1)
+        q = self.critic.step(x.reshape(rows), (states[0].reshape(rows), states[1].reshape(rows)))
+        return q.view(n_agents, batch, steps)
 
     def replace_own_actions(self, buffer_actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
         """Critic ``i``'s action input: agent ``i``'s slot from ``own_actions``, the others from the buffer.

@@ -199,13 +199,9 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             target_logits, _ = policy.actor_logits(target_obs, data.states.actor, target=True)
             next_actions = policy.soft_actions(target_logits)[:, 1:]
             # The target critic's history is the replayed one; only the step to o_{t+1} takes a'_{t+1}.
-            after = policy.critic_history(obs, actions, data.states.critic, target=True)
-            next_q = policy.q_step(
-                data.next_observations[:, k:],
-                next_actions[:, k:],
-                (after[0][:, :, k:], after[1][:, :, k:]),
-                True,
-            )
+            next_q = policy.next_q_values(
+                obs, actions, data.next_observations, next_actions, data.states.critic
+            )[:, :, k:]
             rewards, not_done = data.rewards[:, k:].permute(2, 0, 1), 1.0 - data.dones[:, k:]
             target_q = rewards + self.gamma * not_done * next_q
             actor_state, critic_state = data.states
