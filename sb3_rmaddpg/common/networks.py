@@ -71,9 +71,10 @@ class GroupLSTM(nn.Module):
         out, h, c = (th.stack(parts) for parts in zip(*runs))
         return out, (h, c)
 
-    def hidden_gates(self, h: th.Tensor) -> th.Tensor:
-        """``h W_hh`` of states ``(members, ..., hidden)`` -> ``(members, ..., 4 * hidden)``."""
-        weight = self.weight_hh.expand(len(h), -1, -1)
+    def hidden_gates(self, h: th.Tensor, width: int | None = None) -> th.Tensor:
+        """``h W_hh`` of states ``(members, ..., hidden)`` -> ``(members, ..., width)``: the gates'
+        first ``width`` columns (all four gates by default)."""
+        weight = self.weight_hh[..., :width].expand(len(h), -1, -1)
         return th.bmm(h.reshape(len(h), -1, h.shape[-1]), weight).view(*h.shape[:-1], -1)
 
     def step(self, x: th.Tensor, hidden_gates: th.Tensor, c: th.Tensor) -> th.Tensor:
@@ -97,16 +98,21 @@ class GroupLSTM(nn.Module):
         all and only the elementwise ``c_t = f_t * c_{t-1} + i_t * g_t`` is left to loop over.
         ``hidden_gates``: :meth:`hidden_gates` of the state before every step, if the caller has them.
         """
-        members, batch, steps, _ = x.shape
+        members, batch, steps, hidden = *x.shape[:3], self.hidden_size
+        width = 3 * hidden  # the output gate does not enter c
         if hidden_gates is None:
-            hidden_gates = self.hidden_gates(th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2))
-        gates = self.input_proj(x.reshape(members, batch * steps, -1)).view(members, batch, steps, -1)
-        i, f, g, _ = gates.add_(hidden_gates).chunk(4, dim=-1)
-        c, cells = state[1], []
-        for f_t, new_t in zip(th.sigmoid(f).unbind(dim=2), (th.sigmoid(i) * th.tanh(g)).unbind(dim=2)):
-            c = th.addcmul(new_t, f_t, c)
-            cells.append(c)
-        return th.stack(cells, dim=2)
+            h_before = th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2)
+            hidden_gates = self.hidden_gates(h_before, width)
+        weight = self.input_proj.weight[..., :width].expand(members, -1, -1)
+        gates = th.baddbmm(self.input_proj.bias[..., :width], x.reshape(members, batch * steps, -1), weight)
+        gates = gates.view(members, batch, steps, width).add_(hidden_gates[..., :width])
+        gates[..., : 2 * hidden].sigmoid_()
+        gates[..., 2 * hidden :].tanh_()
+        forget, new = gates[..., hidden : 2 * hidden], gates[..., :hidden] * gates[..., 2 * hidden :]
+        cells, c = x.new_empty(members, batch, steps, hidden), state[1]
+        for t in range(steps):
+            c = th.addcmul(new[:, :, t], forget[:, :, t], c, out=cells[:, :, t])
+        return cells
 
 
 class GroupNet(nn.Module):
