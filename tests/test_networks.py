@@ -92,3 +92,32 @@ def test_gradient_clipping_is_per_member() -> None:
     assert norms[0].item() == pytest.approx(0.5, rel=1e-5)
     for before, p in zip(small_before, net.parameters()):
         assert th.equal(p.grad[1], before)
+
+
+@pytest.mark.parametrize("recurrent", [True, False], ids=["lstm", "mlp"])
+@pytest.mark.parametrize("n_weights", [MEMBERS, 1], ids=["per-member", "shared"])
+def test_step_and_branch_are_forward_steps(recurrent: bool, n_weights: int) -> None:
+    """GroupNet.step (the policy loss's one-step values) and GroupNet.branch (the TD target's) compute
+    what forward computes for one more step from the same state, and step's input gradient is forward's."""
+    th.manual_seed(0)
+    net = GroupNet(n_weights, IN, 1, [8], HIDDEN, recurrent=recurrent).double()
+    x, x_next = (th.randn(MEMBERS, BATCH, STEPS, IN, dtype=th.float64) for _ in range(2))
+    start = tuple(th.randn(MEMBERS, BATCH, HIDDEN, dtype=th.float64) for _ in range(2))
+    net.requires_grad_(False)  # as in the policy loss: only the input's gradient
+    _, (hs, cs) = net.unroll(x, start)
+    branches = net.branch(x, x_next, start)
+    rows = (MEMBERS, BATCH * STEPS, -1)
+    x_rows = x_next.reshape(rows).requires_grad_()
+    states = (hs.reshape(rows), cs.reshape(rows)) if recurrent else start
+    stepped = net.step(x_rows, states)
+    stepped.pow(2).sum().backward()
+    close = {"atol": 1e-6, "rtol": 0.0}
+    for t in range(STEPS):
+        state = (hs[:, :, t], cs[:, :, t]) if recurrent else start
+        x_t = x_next[:, :, t : t + 1].clone().requires_grad_()
+        expected, _ = net(x_t, state)
+        expected.pow(2).sum().backward()
+        th.testing.assert_close(branches[:, :, t], expected[:, :, 0].detach(), **close)
+        per_step = (MEMBERS, BATCH, STEPS, -1)
+        th.testing.assert_close(stepped.view(per_step)[:, :, t], expected[:, :, 0], **close)
+        th.testing.assert_close(x_rows.grad.view(per_step)[:, :, t], x_t.grad[:, :, 0], **close)

@@ -270,7 +270,12 @@ class RMADDPGPolicy(BasePolicy):
         return q.squeeze(-1), states
 
     def next_q_values(
-        self, obs: th.Tensor, actions: th.Tensor, next_obs: th.Tensor, next_actions: th.Tensor, state: LSTMState
+        self,
+        obs: th.Tensor,
+        actions: th.Tensor,
+        next_obs: th.Tensor,
+        next_actions: th.Tensor,
+        state: LSTMState,
     ) -> th.Tensor:
         """The target critics' value of step ``t``'s ``(next_obs, next_actions)`` one LSTM step from the
         state after the replayed step ``t`` of ``(obs, actions)`` (unrolled from ``state``), for every ``t``
