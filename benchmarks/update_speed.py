@@ -1,12 +1,15 @@
 """
 Cost of one full R-MADDPG update (``train(1, batch)``: sampling, targets, critic and actor losses, backward,
-clipping, Adam, soft target update), this tree against a previous commit, side by side in one run.
+clipping, Adam, soft target update), this tree against previous commits, side by side in one run.
 
 The arrival task (2 agents, partial observation, 20 messages, 100-step episodes) at the paper's networks
 (fc 64, LSTM 64) and settings, whole-episode batches of 64 and 256 episodes. Each implementation runs in
 its own subprocess with ``PYTHONPATH`` at its source tree (the previous one is ``git archive``-d into a
-temporary folder), fills its buffer with the same seeded episodes, then times updates. The pair alternates
-``--rounds`` times so that load drifts hit both alike; reported are per-round medians and the median ratio.
+temporary folder), fills its buffer with the same seeded episodes, then times updates. Each round runs every
+implementation once, the order rotating from round to round so that load drifts hit all alike; reported are
+the medians over rounds, the median over rounds of each ratio to this tree, and the load average per run.
+The default baselines are the commit before issue 11 (the replayed-history critic and the native LSTM) and
+the one after it, before the update's one-step values ran as batched elementwise ops.
 
 Run from the repository root: ``python -m benchmarks.update_speed [--quick]``; ``train_speed.py`` runs it
 as its part 3.
@@ -20,13 +23,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-#: main before the replayed-history critic and the native LSTM kernel (issue 11).
-PREVIOUS = "65bc6a7"
+#: main before issue 11 (counterfactual critic histories, Python-loop LSTM), then main after issue 11's first
+#: stage (replayed histories, the native LSTM kernel, its one-step values through the kernel too).
+PREVIOUS = ("65bc6a7", "ba22048")
 ARRIVAL_ENV = {"observability": "partial", "comm_budget": 20, "max_steps": 100}
 PAPER = {"learning_rate": 0.01, "gamma": 0.95, "tau": 0.01}
 
@@ -88,57 +93,85 @@ def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -
 
 
 def bench_update(
-    previous: str, batch_sizes: list[int], updates: int, rounds: int, threads: int, repo: Path = ROOT
+    previous: Sequence[str],
+    batch_sizes: list[int],
+    updates: int,
+    rounds: int,
+    threads: int,
+    repo: Path = ROOT,
 ) -> dict[str, Any]:
-    """Alternate this tree and commit ``previous`` of ``repo`` for ``rounds`` rounds; medians and the median
-    speed-up."""
+    """Run this tree and each commit of ``previous`` (of ``repo``) once per round for ``rounds`` rounds;
+    medians, the load average of every run and the median speed-up of this tree over each commit."""
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(
-            ["git", "-C", str(repo), "archive", previous], check=True, capture_output=True
-        )
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-        commit = subprocess.run(
-            ["git", "-C", str(repo), "rev-parse", previous], check=True, capture_output=True, text=True
-        ).stdout.strip()
-        trees = {"previous": Path(tmp), "current": ROOT}
-        runs: dict[str, list[dict[str, float]]] = {"previous": [], "current": []}
+        trees, commits = {}, {}
+        for name in previous:
+            commits[name] = subprocess.run(
+                ["git", "-C", str(repo), "rev-parse", name], check=True, capture_output=True, text=True
+            ).stdout.strip()
+            archive = subprocess.run(
+                ["git", "-C", str(repo), "archive", name], check=True, capture_output=True
+            )
+            trees[name] = Path(tmp) / name
+            trees[name].mkdir()
+            subprocess.run(["tar", "-x", "-C", str(trees[name])], input=archive.stdout, check=True)
+        trees["current"] = ROOT
+        names = list(trees)
+        runs: dict[str, list[dict[str, float]]] = {name: [] for name in names}
         for i in range(rounds):
-            for name in ("previous", "current") if i % 2 == 0 else ("current", "previous"):
-                runs[name].append(run_worker(trees[name], batch_sizes, updates, threads))
+            for name in names[i % len(names) :] + names[: i % len(names)]:
+                result = run_worker(trees[name], batch_sizes, updates, threads)
+                runs[name].append({**result, "load_average_1min": os.getloadavg()[0]})
                 print(f"round {i} {name:8s} ms/update: {runs[name][-1]}", flush=True)
-    result: dict[str, Any] = {"previous_commit": commit, "threads": threads, "runs": runs, "summary": {}}
+    result: dict[str, Any] = {"commits": commits, "threads": threads, "runs": runs, "summary": {}}
     for batch in map(str, batch_sizes):
-        summary = {}
-        for suffix, name in (("", "cpu"), ("_wall", "wall")):
+        summary: dict[str, Any] = {}
+        for suffix, measure in (("", "cpu"), ("_wall", "wall")):
             key = batch + suffix
-            ratios = [p[key] / c[key] for p, c in zip(runs["previous"], runs["current"])]
-            summary[f"previous_{name}_ms"] = statistics.median(r[key] for r in runs["previous"])
-            summary[f"current_{name}_ms"] = statistics.median(r[key] for r in runs["current"])
-            summary[f"{name}_speedup"] = statistics.median(ratios)
+            for name in names:
+                summary[f"{name}_{measure}_ms"] = statistics.median(r[key] for r in runs[name])
+            for name in previous:
+                ratios = [p[key] / c[key] for p, c in zip(runs[name], runs["current"])]
+                summary[f"{measure}_speedup_vs_{name}"] = statistics.median(ratios)
         result["summary"][batch] = summary
     return result
 
 
 def plot(results: list[dict[str, Any]], path: Path, title: str) -> None:
-    """Milliseconds per update, previous and current side by side, per batch size and thread count."""
+    """CPU milliseconds per update of every implementation side by side, per batch size and thread count;
+    labels are this tree's speed-up over each previous commit."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    labels, x = [], 0
+    names = list(results[0]["runs"])
+    colours = dict(zip(names, ["tab:gray", "tab:orange", "tab:green", "tab:purple"][: len(names) - 1]))
+    colours["current"] = "tab:blue"
+    width = 0.8 / len(names)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    labels: list[str] = []
     for result in results:
         for batch, s in result["summary"].items():
-            ax.bar(x - 0.2, s["previous_cpu_ms"], 0.4, color="tab:gray", label="previous" if x == 0 else None)
-            ax.bar(x + 0.2, s["current_cpu_ms"], 0.4, color="tab:blue", label="current" if x == 0 else None)
-            ax.text(x + 0.2, s["current_cpu_ms"], f"{s['cpu_speedup']:.2f}x", ha="center", va="bottom")
+            x = len(labels)
+            for j, name in enumerate(names):
+                commit = result["commits"].get(name, name)
+                label = name if commit.startswith(name) else f"{name} ({commit[:7]})"
+                ax.bar(
+                    x + (j - (len(names) - 1) / 2) * width,
+                    s[f"{name}_cpu_ms"],
+                    width,
+                    color=colours[name],
+                    label=label if x == 0 else None,
+                )
+            speedups = "\n".join(f"{s[f'cpu_speedup_vs_{n}']:.2f}x vs {n}" for n in names if n != "current")
+            top = max(s[f"{n}_cpu_ms"] for n in names)
+            ax.text(x, top, speedups, ha="center", va="bottom", fontsize=8)
             labels.append(f"{batch} episodes\n{result['threads']} thread(s)")
-            x += 1
     ax.set_xticks(range(len(labels)), labels)
-    ax.set_ylabel("CPU ms per update (median)")
+    ax.set_ylabel("CPU ms per update (median over rounds)")
     ax.set_title(title, fontsize=9)
-    ax.legend()
+    ax.legend(fontsize=8, loc="upper left")
+    ax.margins(y=0.15)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -149,37 +182,44 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--quick", action="store_true", help="smoke run: batch 16, 2 updates, 1 round")
-    parser.add_argument("--previous", default=PREVIOUS, help=f"commit to compare with (default {PREVIOUS})")
+    parser.add_argument(
+        "--previous",
+        nargs="+",
+        default=list(PREVIOUS),
+        help=f"commits to compare with (default {' '.join(PREVIOUS)})",
+    )
     parser.add_argument("--repo", type=Path, default=ROOT, help="git repository holding --previous")
     parser.add_argument("--rounds", type=int, help="alternating rounds per implementation (default 3)")
-    parser.add_argument("--updates", type=int, help="timed updates per round (default 5)")
+    parser.add_argument("--updates", type=int, help="timed updates per round (default 3)")
     parser.add_argument(
         "--threads",
         type=int,
         nargs="+",
-        default=[1],
-        help="torch thread counts (default 1; CPU time is the "
-        "measure, so more threads only tell on a quiet machine)",
+        default=[1, 2],
+        help="torch thread counts (default 1 2; CPU time is the "
+        "measure, wall time tells for more threads on a quiet machine only)",
     )
     parser.add_argument("--output", type=Path, help="JSON path; the PNG goes beside it")
     args = parser.parse_args()
     batch_sizes = [16] if args.quick else [64, 256]
-    rounds, updates = args.rounds or (1 if args.quick else 3), args.updates or (2 if args.quick else 5)
-    load_start = os.getloadavg()[0]
+    rounds, updates = args.rounds or (1 if args.quick else 3), args.updates or (2 if args.quick else 3)
+    from benchmarks.env_speed import machine_info  # here: workers load this file inside other trees
+
+    machine = machine_info()
     results = [bench_update(args.previous, batch_sizes, updates, rounds, t, args.repo) for t in args.threads]
+    machine["load_average_1min_end"] = os.getloadavg()[0]
     output = args.output or RESULTS / ("update_speed_quick.json" if args.quick else "update_speed.json")
     report = {
-        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "cpu_count": os.cpu_count(),
-        "load_average_1min": [load_start, os.getloadavg()[0]],
+        "machine": machine,
         "settings": {"batch_episodes": batch_sizes, "updates": updates, "rounds": rounds, "env": ARRIVAL_ENV},
         "results": results,
     }
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_text(json.dumps(report, indent=2) + "\n")
     title = (
-        f"R-MADDPG update, arrival task, 2 agents ({report['date']}, {report['cpu_count']} CPUs, "
-        f"load {load_start:.0f}-{os.getloadavg()[0]:.0f})"
+        f"R-MADDPG update, arrival task, 2 agents ({machine['date'][:16]} UTC, "
+        f"{machine['usable_cpus']} CPUs, "
+        f"load {machine['load_average_1min']:.0f}-{machine['load_average_1min_end']:.0f})"
     )
     plot(results, output.with_suffix(".png"), title)
     for result in results:
