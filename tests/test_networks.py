@@ -5,9 +5,17 @@ import pytest
 import torch as th
 from torch import nn
 
+from sb3_rmaddpg.common import networks
 from sb3_rmaddpg.common.networks import GroupLSTM, GroupNet, clip_grad_norm_per_member
 
 MEMBERS, BATCH, STEPS, IN, HIDDEN = 2, 3, 7, 4, 5
+
+
+@pytest.fixture(params=["one chunk", "chunked"])
+def chunking(request, monkeypatch) -> None:
+    """The row-wise LSTM ops in one chunk, or in chunks of 2 rows / 1 episode (uneven splits included)."""
+    if request.param == "chunked":
+        monkeypatch.setattr(networks, "CHUNK_BYTES", 2 * 16 * HIDDEN)  # 2 rows, or 1 episode, a chunk
 
 
 def reference_lstms(group: GroupLSTM) -> list[nn.LSTM]:
@@ -25,6 +33,7 @@ def reference_lstms(group: GroupLSTM) -> list[nn.LSTM]:
 
 
 @pytest.mark.parametrize("n_weights", [MEMBERS, 1], ids=["per-member", "shared"])
+@pytest.mark.usefixtures("chunking")
 def test_group_lstm_is_nn_lstm(n_weights: int) -> None:
     """Outputs, final state, every step's cell state and all gradients equal nn.LSTM's to 1e-6."""
     th.manual_seed(0)
@@ -96,6 +105,7 @@ def test_gradient_clipping_is_per_member() -> None:
 
 @pytest.mark.parametrize("recurrent", [True, False], ids=["lstm", "mlp"])
 @pytest.mark.parametrize("n_weights", [MEMBERS, 1], ids=["per-member", "shared"])
+@pytest.mark.usefixtures("chunking")
 def test_step_and_branch_are_forward_steps(recurrent: bool, n_weights: int) -> None:
     """GroupNet.step (the policy loss's one-step values) and GroupNet.branch (the TD target's) compute
     what forward computes for one more step from the same state, and step's input gradient is forward's."""

@@ -13,6 +13,19 @@ from torch import nn
 
 from sb3_rmaddpg.common.type_aliases import LSTMState
 
+#: Bytes of one member's gates per chunk of the row-wise LSTM ops on CPU: about a core's L2 cache, where a
+#: whole batch (25,600 rows of 4 x 64 gates at 256 episodes) streams from memory at every elementwise op.
+CHUNK_BYTES = 2**20
+
+
+def chunks(n: int, rows_per_item: int, hidden: int, device: th.device) -> list[slice]:
+    """Slices of ``n`` items (rows, or episodes of ``rows_per_item`` steps) whose gates fill about
+    :data:`CHUNK_BYTES`, on CPU; one slice elsewhere, where large kernels are what is fast."""
+    if device.type != "cpu":
+        return [slice(0, n)]
+    size = max(1, CHUNK_BYTES // (16 * hidden * rows_per_item))
+    return [slice(start, start + size) for start in range(0, n, size)]
+
 
 class GroupLinear(nn.Module):
     """``n_members`` independent linear layers applied with one (broadcasting) matmul."""
@@ -89,27 +102,28 @@ class GroupLSTM(nn.Module):
         return th.sigmoid(o) * th.tanh(c)
 
     @th.no_grad()
-    def cell_states(
-        self, x: th.Tensor, outputs: th.Tensor, state: LSTMState, hidden_gates: th.Tensor | None = None
-    ) -> th.Tensor:
+    def cell_states(self, x: th.Tensor, outputs: th.Tensor, state: LSTMState) -> th.Tensor:
         """The cell state after every step ``(members, batch, time, hidden)``, without gradient.
 
         The kernel returns only the last one; the outputs fix every step's gates, so one matmul gives them
         all and only the elementwise ``c_t = f_t * c_{t-1} + i_t * g_t`` is left to loop over.
-        ``hidden_gates``: :meth:`hidden_gates` of the state before every step, if the caller has them.
+        The gates are computed a chunk of episodes at a time (:func:`chunks`).
         """
         members, batch, steps, hidden = *x.shape[:3], self.hidden_size
         width = 3 * hidden  # the output gate does not enter c
-        if hidden_gates is None:
-            h_before = th.cat([state[0].unsqueeze(2), outputs[:, :, :-1]], dim=2)
-            hidden_gates = self.hidden_gates(h_before, width)
         weight = self.input_proj.weight[..., :width].expand(members, -1, -1)
-        gates = th.baddbmm(self.input_proj.bias[..., :width], x.reshape(members, batch * steps, -1), weight)
-        gates = gates.view(members, batch, steps, width).add_(hidden_gates[..., :width])
-        gates[..., : 2 * hidden].sigmoid_()
-        gates[..., 2 * hidden :].tanh_()
-        forget, new = gates[..., hidden : 2 * hidden], gates[..., :hidden] * gates[..., 2 * hidden :]
-        cells, c = x.new_empty(members, batch, steps, hidden), state[1]
+        forget, new = (x.new_empty(members, batch, steps, hidden) for _ in range(2))
+        for episodes in chunks(batch, steps, hidden, x.device):
+            h_before = th.cat([state[0][:, episodes, None], outputs[:, episodes, :-1]], dim=2)
+            chunk_gates = self.hidden_gates(h_before, width)
+            x_chunk = x[:, episodes].reshape(members, -1, x.shape[-1])
+            gates = th.baddbmm(self.input_proj.bias[..., :width], x_chunk, weight)
+            gates = gates.view(chunk_gates.shape).add_(chunk_gates)
+            gates[..., : 2 * hidden].sigmoid_()
+            gates[..., 2 * hidden :].tanh_()
+            forget[:, episodes] = gates[..., hidden : 2 * hidden]
+            th.mul(gates[..., :hidden], gates[..., 2 * hidden :], out=new[:, episodes])
+        cells, c = th.empty_like(new), state[1]
         for t in range(steps):
             c = th.addcmul(new[:, :, t], forget[:, :, t], c, out=cells[:, :, t])
         return cells
@@ -168,31 +182,43 @@ class GroupNet(nn.Module):
     def step(self, x: th.Tensor, state: LSTMState) -> th.Tensor:
         """One step of independent rows: ``x`` ``(members, rows, in)`` from ``state`` ``(members, rows,
         hidden)`` -> ``(members, rows, out)``; the new state is not kept."""
-        features = self.body(x)
-        if self.lstm is not None:
-            features = self.lstm.step(features, self.lstm.hidden_gates(state[0]), state[1])
-        return self.head(features)
+        lstm = self.lstm
+        if lstm is None:
+            return self.head(self.body(x))
+        parts = [
+            self.head(
+                lstm.step(self.body(x[:, rows]), lstm.hidden_gates(state[0][:, rows]), state[1][:, rows])
+            )
+            for rows in chunks(x.shape[1], 1, lstm.hidden_size, x.device)
+        ]
+        return th.cat(parts, dim=1)
 
     @th.no_grad()
     def branch(self, x: th.Tensor, x_next: th.Tensor, state: LSTMState) -> th.Tensor:
         """Unroll over ``x`` ``(members, batch, time, in)`` and take ``x_next[:, :, t]`` one step from the
         state after step ``t``: ``(members, batch, time, out)``, without gradient.
 
-        :meth:`unroll` then :meth:`step` compute the same; here the ``h W_hh`` of every state serves both
-        the cell states (before each step) and the branches (after it).
+        :meth:`unroll` then :meth:`step` compute the same; this runs a chunk of episodes at a time.
         """
         if self.lstm is None:
             return self._per_step(self.head, self._per_step(self.body, x_next))
         features = self._per_step(self.body, x)
         outputs, _ = self.lstm(features, state)
-        hidden_gates = self.lstm.hidden_gates(th.cat([state[0].unsqueeze(2), outputs], dim=2))
-        cells = self.lstm.cell_states(features, outputs, state, hidden_gates[:, :, :-1])
+        cells = self.lstm.cell_states(features, outputs, state)
         members, batch, steps, _ = x.shape
-        rows = (members, batch * steps, -1)
-        h = self.lstm.step(
-            self.body(x_next.reshape(rows)), hidden_gates[:, :, 1:].reshape(rows), cells.view(rows)
-        )
-        return self.head(h).view(members, batch, steps, -1)
+        out = x.new_empty(members, batch, steps, self.head.weight.shape[-1])
+
+        def rows(t: th.Tensor, episodes: slice) -> th.Tensor:
+            return t[:, episodes].reshape(members, -1, t.shape[-1])
+
+        for episodes in chunks(batch, steps, self.lstm.hidden_size, x.device):
+            h = self.lstm.step(
+                self.body(rows(x_next, episodes)),
+                self.lstm.hidden_gates(rows(outputs, episodes)),
+                rows(cells, episodes),
+            )
+            out[:, episodes] = self.head(h).view(members, -1, steps, out.shape[-1])
+        return out
 
     def forward(self, x: th.Tensor, state: LSTMState) -> tuple[th.Tensor, LSTMState]:
         """``x``: ``(members, batch, time, in)`` -> ``(members, batch, time, out)`` and the final state."""
