@@ -17,8 +17,9 @@ Training speed of RecurrentMADDPG in env steps per second, and a side-by-side ru
    policy's.
 
 3. **The full R-MADDPG update** (arrival, 2 agents, batches of 64 and 256 whole 100-step episodes), this
-   tree against the commit before the replayed-history critic and the native LSTM, side by side in one
-   run: :mod:`benchmarks.update_speed` (also runnable alone; it writes ``update_speed.json``/``.png``).
+   tree against the commits before and after issue 11's first stage, side by side in one run:
+   :mod:`benchmarks.update_speed` (also runnable alone, with 1 and 2 threads; it writes
+   ``update_speed.json``/``.png``).
 
 Every run's wall time is split into env steps, updates (replay sampling included) and the rest (acting,
 storing, bookkeeping) by timing the env's ``step`` and the algorithm's update: no profiler overhead.

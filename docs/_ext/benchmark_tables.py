@@ -4,6 +4,7 @@ so the page never drifts from the committed results.
     .. env-speed-table:: ../../benchmarks/results/env_speed.json
     .. train-speed-table:: ../../benchmarks/results/train_speed.json
     .. threads-table:: ../../benchmarks/results/threads.json
+    .. update-speed-table:: ../../benchmarks/results/update_speed.json
     .. demo-summary-table:: ../_static/demo_summary.json
 
 A path is relative to the page; the page is rebuilt when the file changes.
@@ -122,6 +123,35 @@ def threads_text(data: dict[str, Any]) -> str:
     return "\n\n".join(blocks)
 
 
+def update_speed_text(data: dict[str, Any]) -> str:
+    """``benchmarks/update_speed.py``: milliseconds per R-MADDPG update, this tree against previous commits."""
+    blocks = [machine_line(data["machine"])]
+    for result in data["results"]:
+        names = list(result["runs"])
+        previous = [name for name in names if name != "current"]
+        rows = []
+        for batch, s in result["summary"].items():
+            for measure in ("cpu", "wall"):
+                rows.append(
+                    [
+                        f"{batch} episodes, {measure}",
+                        *(f"{s[f'{name}_{measure}_ms']:,.0f}" for name in names),
+                        *(f"{s[f'{measure}_speedup_vs_{name}']:.2f}x" for name in previous),
+                    ]
+                )
+        loads = [run["load_average_1min"] for runs in result["runs"].values() for run in runs]
+        blocks += [
+            f"**{result['threads']} torch thread(s)**, {len(result['runs']['current'])} rounds (one-minute "
+            f"load average {min(loads):.1f} to {max(loads):.1f} over the runs); milliseconds per update, "
+            "median over rounds:",
+            list_table(
+                ["batch, time", *names, *(f"speed-up vs {name}" for name in previous)],
+                rows,
+            ),
+        ]
+    return "\n\n".join(blocks)
+
+
 def demo_summary_text(data: dict[str, Any]) -> str:
     """``python -m sb3_rmaddpg.demo``'s ``summary.json``: the run, then the greedy teams' measures."""
     settings, machine = data["settings"], data["machine"]
@@ -173,5 +203,6 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("env-speed-table", json_table(env_speed_text))
     app.add_directive("train-speed-table", json_table(train_speed_text))
     app.add_directive("threads-table", json_table(threads_text))
+    app.add_directive("update-speed-table", json_table(update_speed_text))
     app.add_directive("demo-summary-table", json_table(demo_summary_text))
     return {"parallel_read_safe": True, "parallel_write_safe": True}
