@@ -124,7 +124,7 @@ def threads_text(data: dict[str, Any]) -> str:
 
 
 def update_speed_text(data: dict[str, Any]) -> str:
-    """``benchmarks/update_speed.py``: milliseconds per R-MADDPG update, this tree against previous commits."""
+    """``benchmarks/update_speed.py``: ms per R-MADDPG update, this tree against previous commits."""
     blocks = [machine_line(data["machine"])]
     for result in data["results"]:
         names = list(result["runs"])
