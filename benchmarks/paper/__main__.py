@@ -14,6 +14,7 @@ from benchmarks.paper.experiments import (
     runs_of,
 )
 from benchmarks.paper.training import sweep
+from sb3_rmaddpg.cluster import address
 
 #: What ``all`` runs: the paper's three experiments of Section 5.2, then its example episodes.
 PAPER_EXPERIMENTS = ("observability", "maddpg-budget", "rmaddpg-budget")
@@ -53,8 +54,36 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--quick", action="store_true", help="a smoke run of minutes, written to OUT/paper-quick"
     )
-    parser.add_argument("--jobs", type=int, default=1, help="runs trained in parallel processes")
-    return parser.parse_args(argv)
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        help="runs trained at once, in parallel processes (default 1); with --ray and no address, the "
+        "CPUs of the Ray started here (default: all)",
+    )
+    parser.add_argument(
+        "--ray",
+        type=address,
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="train every run as a Ray task of one CPU: on a Ray started in this process, or on the "
+        "cluster whose head is at ADDRESS (HOST:PORT, or 'auto'); needs the 'cluster' extra",
+    )
+    parser.add_argument(
+        "--gpus-per-run", type=float, default=0.0, help="with --ray: GPUs per run (0.5: two runs share one)"
+    )
+    args = parser.parse_args(argv)
+    if args.jobs is not None and args.jobs < 1:
+        parser.error(f"argument --jobs: {args.jobs} is not a count of runs; expected an integer >= 1")
+    if args.ray and args.jobs is not None:
+        parser.error(
+            f"argument --jobs: with --ray {args.ray} the cluster's CPUs set how many runs train at once"
+        )
+    if args.gpus_per_run < 0 or (args.gpus_per_run > 0 and args.ray is None):
+        parser.error(
+            f"argument --gpus-per-run: {args.gpus_per_run:g}; expected a number >= 0, and --ray with it"
+        )
+    return args
 
 
 def settings_of(args: argparse.Namespace) -> Settings:
@@ -91,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     runs = runs_of(experiments, args.seeds)
     if args.experiment in ("examples", "all") and EXAMPLES_CONFIG.run(0) not in runs:
         runs.append(EXAMPLES_CONFIG.run(0))
-    sweep(runs, settings, root, args.jobs)
+    sweep(runs, settings, root, args.jobs, args.ray, args.gpus_per_run)
     # Plotting pulls in matplotlib, which the training workers never need.
     from benchmarks.paper.plots import example_model, plot_examples, write_report
 

@@ -306,14 +306,15 @@ def algorithm_kwargs(spec: RunSpec, settings: Settings) -> dict[str, Any]:
     return kwargs
 
 
-def make_model(spec: RunSpec, settings: Settings) -> RecurrentMADDPG:
-    """The run's learner on its training envs, seeded with the run's seed."""
+def make_model(spec: RunSpec, settings: Settings, device: str = "auto") -> RecurrentMADDPG:
+    """The run's learner on its training envs, seeded with the run's seed, on ``device``."""
     arch = ARCHITECTURES[spec.arch]
     model = RecurrentMADDPG(
         arch.policy,
         make_env(spec, settings, settings.n_envs, seed=spec.seed),
         policy_kwargs=arch.policy_kwargs,
         seed=spec.seed,
+        device=device,
         **algorithm_kwargs(spec, settings),
     )
     return inject_observation_shift(model) if spec.authors_bug else model

@@ -17,6 +17,7 @@ import random
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from datetime import timedelta
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -112,11 +113,11 @@ def latest_checkpoint(directory: Path) -> Path | None:
 
 
 def load_checkpoint(
-    checkpoint: Path, spec: RunSpec, settings: Settings
+    checkpoint: Path, spec: RunSpec, settings: Settings, device: str = "auto"
 ) -> tuple[RecurrentMADDPG, dict[str, Any]]:
-    """The model as it was when ``checkpoint`` was written, on envs in the same state."""
+    """The model as it was when ``checkpoint`` was written, on envs in the same state, on ``device``."""
     env = make_env(spec, settings, settings.n_envs, seed=spec.seed)
-    model = RecurrentMADDPG.load(checkpoint / "model.zip", env=env, force_reset=False)
+    model = RecurrentMADDPG.load(checkpoint / "model.zip", env=env, device=device, force_reset=False)
     model.load_replay_buffer(checkpoint / "replay_buffer.pkl")
     if spec.authors_bug:
         inject_observation_shift(model)
@@ -134,9 +135,9 @@ def chunk_episodes(settings: Settings) -> int:
     return max(settings.checkpoint_episodes // settings.n_envs, 1) * settings.n_envs
 
 
-def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
-    """Train ``spec`` from its newest checkpoint (or from scratch), evaluate it on the paired episodes and
-    write its curve, model and result; return the result.
+def train_run(spec: RunSpec, settings: Settings, root: Path, device: str = "auto") -> dict[str, Any]:
+    """Train ``spec`` on ``device`` from its newest checkpoint (or from scratch), evaluate it on the paired
+    episodes and write its curve, model and result; return the result.
 
     Workers use one torch thread: the small networks gain nothing from more, and intra-op threads spin
     badly on a shared machine.
@@ -149,11 +150,11 @@ def train_run(spec: RunSpec, settings: Settings, root: Path) -> dict[str, Any]:
     checkpoint = latest_checkpoint(directory)
     if checkpoint is None:
         model, progress = (
-            make_model(spec, settings),
+            make_model(spec, settings, device),
             {"chunks": 0, "wall_s": 0.0, "cpu_s": 0.0, "sessions": 0},
         )
     else:
-        model, progress = load_checkpoint(checkpoint, spec, settings)
+        model, progress = load_checkpoint(checkpoint, spec, settings, device)
     progress["sessions"] += 1
     logs = directory / "log"
     for stale in logs.glob("*.csv"):  # chunks after the checkpoint, cut short by the kill
@@ -220,27 +221,79 @@ def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
     return path.is_file() and json.loads(path.read_text()).get("result_format") == RESULT_FORMAT
 
 
-def sweep(runs: list[RunSpec], settings: Settings, root: Path, jobs: int = 1) -> None:
-    """Train every unfinished run of ``runs``, ``jobs`` at a time in spawned processes.
+class Progress:
+    """Prints each finished run with the sweep's progress: runs done, running, and the ETA at the pace
+    of this invocation (runs finished per second since it started, so parallel runs count)."""
 
-    ``jobs=1`` trains in this process, which saves a worker's start-up (importing torch) per sweep.
-    """
-    todo = [spec for spec in runs if not is_finished(spec, settings, root)]
-    print(f"{len(runs) - len(todo)} of {len(runs)} runs already finished; training {len(todo)}", flush=True)
+    def __init__(self, total: int, slots: int) -> None:
+        self.total, self.slots, self.done = total, slots, 0
+        self.start = time.perf_counter()
 
-    def report(spec: RunSpec, result: dict[str, Any]) -> None:
+    def report(self, spec: RunSpec, result: dict[str, Any]) -> None:
+        self.done += 1
+        left = self.total - self.done
+        eta = (time.perf_counter() - self.start) / self.done * left
         print(
             f"done {spec.config_key} seed {spec.seed}: greedy return {result['greedy_return']:.1f} "
             f"sampled {result['sampled_return']:.1f} (train {result['train_wall_clock_s']:.0f} s, "
-            f"{result['sessions']} session(s))",
+            f"{result['sessions']} session(s)); {self.done}/{self.total} done, {min(left, self.slots)} "
+            f"running, ETA {timedelta(seconds=round(eta))}",
             flush=True,
         )
 
+
+def sweep(
+    runs: list[RunSpec],
+    settings: Settings,
+    root: Path,
+    jobs: int | None = None,
+    ray_address: str | None = None,
+    gpus_per_run: float = 0.0,
+) -> None:
+    """Train every unfinished run of ``runs``: in this process, ``jobs`` at a time in spawned processes,
+    or as Ray tasks (``ray_address`` set: ``""`` starts Ray in this process with ``jobs`` CPUs, else the
+    address of a running cluster's head).
+
+    A Ray task takes one CPU and ``gpus_per_run`` GPUs, and trains on the GPU when it has one. Its run
+    reads and writes ``root`` as a local run does, so on a cluster of several machines ``root`` (and the
+    repository) must be at the same path on every node, e.g. on a shared file system; a run that Ray
+    retries after a node died resumes from its last checkpoint there. ``jobs=1`` trains in this process,
+    which saves a worker's start-up (importing torch) per sweep.
+    """
+    todo = [spec for spec in runs if not is_finished(spec, settings, root)]
+    print(f"{len(runs) - len(todo)} of {len(runs)} runs already finished; training {len(todo)}", flush=True)
+    if ray_address is not None:
+        sweep_on_ray(todo, settings, root.resolve(), ray_address, jobs, gpus_per_run)
+        return
+    jobs = jobs or 1
+    progress = Progress(len(todo), jobs)
     if jobs == 1:
         for spec in todo:
-            report(spec, train_run(spec, settings, root))
+            progress.report(spec, train_run(spec, settings, root))
         return
     with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(train_run, spec, settings, root): spec for spec in todo}
         for future in as_completed(futures):
-            report(futures[future], future.result())
+            progress.report(futures[future], future.result())
+
+
+def sweep_on_ray(
+    todo: list[RunSpec], settings: Settings, root: Path, address: str, jobs: int | None, gpus: float
+) -> None:
+    """Train ``todo`` as Ray tasks, all submitted at once (the cluster queues them), reported as each
+    finishes; the first failure stops the sweep (Ray cancels the others when the driver leaves)."""
+    from sb3_rmaddpg.cluster import cluster_slots, connect
+
+    if not todo:
+        return
+    with connect(address, num_cpus=jobs) as ray:
+        task = ray.remote(num_cpus=1, num_gpus=gpus)(train_run)
+        device = "cuda" if gpus > 0 else "cpu"
+        slots = cluster_slots(ray, gpus)
+        nodes = sum(node["Alive"] for node in ray.nodes())
+        print(f"Ray: {slots} run(s) at once on {nodes} node(s)", flush=True)
+        pending = {task.remote(spec, settings, root, device): spec for spec in todo}
+        progress = Progress(len(todo), slots)
+        while pending:
+            (ready,), _ = ray.wait(list(pending), num_returns=1)
+            progress.report(pending.pop(ready), ray.get(ready))

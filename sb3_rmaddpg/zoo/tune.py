@@ -51,16 +51,12 @@ importances (PNG, once two trials are complete) are written to the study folder 
 """
 
 import argparse
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import optuna
-from optuna.study import MaxTrialsCallback
-from optuna.trial import FrozenTrial
 
-from sb3_rmaddpg.zoo.callbacks import REWARD, TrialEvalCallback
+from sb3_rmaddpg.cluster import address
+from sb3_rmaddpg.zoo.callbacks import REWARD
 from sb3_rmaddpg.zoo.cli import (
     MAX_SEED,
     add_run_args,
@@ -72,27 +68,19 @@ from sb3_rmaddpg.zoo.cli import (
     safe_url,
     storage,
 )
-from sb3_rmaddpg.zoo.samplers import SearchSpace, sample_hyperparams
+from sb3_rmaddpg.zoo.samplers import SearchSpace
 from sb3_rmaddpg.zoo.study import (
-    COUNTED_STATES,
-    Settings,
     SettingsConflict,
     check_outcome,
-    check_room,
-    make_pruner,
-    make_sampler,
     print_best,
     write_report,
 )
 from sb3_rmaddpg.zoo.utils import (
-    EVAL_SEED_OFFSET,
     env_name,
     fail_orphaned_trials,
-    make_model,
-    make_storage,
-    record_worker,
     set_num_threads,
 )
+from sb3_rmaddpg.zoo.worker import open_study, run_on_ray, run_worker, study_settings
 
 DESCRIPTION = """\
 Tune (R-)MADDPG's hyperparameters with Optuna, as rl-baselines3-zoo does.
@@ -115,69 +103,6 @@ examples:
   %(prog)s ... --storage postgresql+psycopg://user@host/db --study-name s --max-total-trials 100"""
 
 
-class Objective:
-    """What one trial does, with the run's settings (rl-zoo's ``ExperimentManager.objective``).
-
-    ``numbers`` collects this worker's trials, for the verdict at the end (:func:`check_outcome`).
-    """
-
-    def __init__(self, args: argparse.Namespace, space: SearchSpace, settings: Settings) -> None:
-        self.args, self.space, self.settings = args, space, settings
-        self.numbers: list[int] = []
-
-    def __call__(self, trial: optuna.Trial) -> float:
-        record_worker(trial)  # first: until then, only the grace period tells an orphan from a live trial
-        self.numbers.append(trial.number)
-        check_room(trial, self.args.max_total_trials)
-        try:
-            return self._train(trial)
-        except optuna.TrialPruned:
-            raise
-        except FloatingPointError as error:
-            trial.set_user_attr("fail_reason", f"diverged: {error}")
-            raise optuna.TrialPruned(f"diverged: {error}") from error
-        except Exception as error:
-            if isinstance(error, SettingsConflict):
-                trial.study.stop()
-            trial.set_user_attr("fail_reason", f"{type(error).__name__}: {error}")
-            raise
-
-    def _train(self, trial: optuna.Trial) -> float:
-        args = self.args
-        hyperparams = {**args.base, **sample_hyperparams(trial, self.space, args.base)}
-        trial.set_user_attr("hyperparams", hyperparams)
-        n_envs = hyperparams.get("n_envs", 1)
-        seed = args.seed + trial.number  # a trial's number fixes its seed, whichever worker runs it
-        env = args.env.make(n_envs, seed, args.env_kwargs)
-        eval_env = args.env.make(args.eval_episodes, args.seed + EVAL_SEED_OFFSET, args.env_kwargs)
-        callback = TrialEvalCallback(
-            eval_env,
-            trial,
-            metric=args.metric,
-            n_eval_episodes=args.eval_episodes,
-            eval_freq=max(args.n_timesteps // args.n_evaluations // n_envs, 1),
-            deterministic=True,
-            verbose=0,
-        )
-        start = time.perf_counter()
-        try:
-            model = make_model(args.algo, hyperparams, env, seed, device=args.device)
-            self.settings.record(trial.study)  # the trial started cleanly: its settings work
-            model.learn(args.n_timesteps, callback=callback)
-        finally:
-            env.close()
-            eval_env.close()
-        trial.set_user_attr("train_seconds", round(time.perf_counter() - start, 2))
-        if callback.eval_idx == 0:
-            raise ValueError(f"No evaluation ran in {args.n_timesteps} timesteps; lower --n-evaluations")
-        trial.set_user_attr(f"eval_{REWARD}", callback.last_mean_reward)
-        for key, value in callback.last_metrics.items():
-            trial.set_user_attr(f"eval_{key}", value)
-        if callback.is_pruned:
-            raise optuna.TrialPruned(f"pruned at evaluation {callback.eval_idx}")
-        return callback.objective_value()
-
-
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The options, each checked here; the env is made once and stepped, so a bad env, env kwarg,
     hyperparameter key or metric stops the run before any study or trial exists."""
@@ -195,7 +120,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--n-jobs",
         type=integer(1, also=(-1,)),
         default=1,
-        help="trials run in parallel threads (-1: one per CPU)",
+        help="trials run in parallel threads, or with --ray workers (-1: one per CPU)",
+    )
+    add(
+        "--ray",
+        type=address,
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run --n-jobs workers as Ray tasks sharing --storage: on a Ray started in this process, or "
+        "on the cluster whose head is at ADDRESS (HOST:PORT, or 'auto'); needs the 'cluster' extra",
     )
     add(
         "--n-timesteps",
@@ -277,80 +212,31 @@ def main(argv: list[str] | None = None) -> optuna.Study:
     """
     args = parse_args(argv)
     set_num_threads(args.num_threads)
-    space = SearchSpace(
-        batch_sizes=tuple(args.batch_sizes),
-        gamma=args.sample_gamma,
-        train_freq=args.sample_train_freq,
-        lstm_hidden_size=args.sample_lstm_hidden_size,
-        sequence_length=args.sample_sequence_length,
-        burn_in=args.sample_burn_in,
-    )
-    settings = Settings(
-        {
-            "algo": args.algo,
-            "env": args.env.name,
-            "env_kwargs": args.env_kwargs,
-            # what trials take from the file: sampled keys and the budget (--n-timesteps) are overridden
-            "hyperparams": {
-                k: v for k, v in args.base.items() if k not in space.sampled_keys() | {"n_timesteps"}
-            },
-            "search_space": space.to_dict(),
-            "metric": args.metric,
-            "n_timesteps": args.n_timesteps,
-            "n_evaluations": args.n_evaluations,
-            "eval_episodes": args.eval_episodes,
-        }
-    )
     study_dir = args.log_folder / args.algo / "studies" / args.study_name
-    storage_name = args.storage or str(study_dir / "journal.log")
-    study = optuna.create_study(
-        storage=make_storage(storage_name),
-        study_name=args.study_name,
-        sampler=make_sampler(args.sampler, args.n_startup_trials, args.sampler_seed),
-        pruner=make_pruner(args.pruner, args.n_startup_trials, args.n_evaluations),
-        direction="maximize",
-        load_if_exists=True,
-    )
+    args.storage_name = args.storage or str(study_dir / "journal.log")
+    if args.ray is not None and "://" not in args.storage_name:  # the same file for workers elsewhere
+        args.storage_name = str(Path(args.storage_name).resolve())
+    study = open_study(args, args.sampler_seed)
     try:
-        settings.check(study)
+        study_settings(args)[1].check(study)
     except SettingsConflict as error:
         raise SystemExit(str(error)) from None
     orphans = fail_orphaned_trials(study)
     if orphans:
         print(f"Marked FAIL the trials of exited workers: {orphans}")
     print(
-        f"Study {args.study_name!r} in {safe_url(storage_name)}: {args.env} with entry {args.entry!r}, "
+        f"Study {args.study_name!r} in {safe_url(args.storage_name)}: {args.env} with entry {args.entry!r}, "
         f"up to {args.n_trials} trial(s) here of {args.n_timesteps} timesteps, {args.n_evaluations} "
         f"evaluation(s) of {args.eval_episodes} episodes each"
     )
-
-    # Before each next trial: a worker killed meanwhile must neither hold a place under the cap nor
-    # stay RUNNING (for RDB storages Optuna's heartbeat also does this, but only after a grace period).
-    callbacks: list[Callable[[optuna.Study, FrozenTrial], Any]] = [lambda s, _: fail_orphaned_trials(s)]
-    room = True
-    if args.max_total_trials is not None:
-        callbacks.append(MaxTrialsCallback(args.max_total_trials, states=COUNTED_STATES))
-        counted = len(study.get_trials(deepcopy=False, states=COUNTED_STATES))
-        room = counted < args.max_total_trials
-        if not room:
-            print(f"Study {args.study_name!r} already has {counted} trials done or running: nothing to do")
-    objective = Objective(args, space, settings)
-    try:
-        if room:
-            study.optimize(
-                objective,
-                n_trials=args.n_trials,
-                n_jobs=args.n_jobs,
-                catch=(Exception,),
-                callbacks=callbacks,
-                gc_after_trial=True,
-            )
-    except KeyboardInterrupt:
-        print("Interrupted: the finished trials are in the storage")
+    if args.ray is None:
+        numbers = run_worker(args, args.n_trials, args.n_jobs, args.sampler_seed)
+    else:
+        numbers = run_on_ray(args)
     print_best(study, args.env.name)
     for path in write_report(study, args.report_dir or study_dir):
         print(f"Wrote {path}")
-    check_outcome(study, objective.numbers)
+    check_outcome(study, numbers)
     return study
 
 
