@@ -44,6 +44,8 @@ extras = {
         "matplotlib>=3.6",
         "pandas>=1.5",
     ],
+    # Ray, for the zoo's and the benchmarks' --ray (2.60 is the oldest release tested)
+    "cluster": ["ray>=2.60,<3"],
     "extra": [
         "mpe2>=1.2",
         "matplotlib>=3.6",
