@@ -28,8 +28,8 @@ from optuna.trial import TrialState
 from test_zoo import TINY
 
 from benchmarks.paper import training
-from benchmarks.paper.__main__ import parse_args
-from benchmarks.paper.experiments import QUICK_SETTINGS, RunSpec
+from benchmarks.paper.__main__ import main, parse_args
+from benchmarks.paper.experiments import EXAMPLES_CONFIG, QUICK_SETTINGS, RunSpec
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.cluster import import_ray
 from sb3_rmaddpg.zoo import tune
@@ -222,6 +222,32 @@ def test_two_ray_workers_tune_a_study_as_the_local_path(cluster: str, tmp_path: 
     for remote, here in pairs:
         assert (remote.number, remote.params, remote.value) == (here.number, here.params, here.value)
         assert remote.intermediate_values == here.intermediate_values
+
+
+@pytest.mark.cluster
+def test_the_paper_command_on_a_ray_started_inside_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """``--ray`` without an address: the command starts Ray with ``--jobs`` CPUs, trains, reports as
+    without Ray, and leaves no Ray process behind."""
+    pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+    monkeypatch.setenv("RAY_TMPDIR", temp)  # its sessions here, not in /tmp/ray
+    try:
+        main(["examples", "--quick", "--seeds", "1", "--out", str(tmp_path), "--ray", "--jobs", "1"])
+        assert our_processes(temp) == []
+    finally:
+        for pid in our_processes(temp):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        shutil.rmtree(temp, ignore_errors=True)
+    out = capsys.readouterr().out
+    assert "Ray: 1 run(s) at once on 1 node(s)" in out and "1/1 done, 0 running" in out
+    root = tmp_path / "paper-quick"
+    result = json.loads((EXAMPLES_CONFIG.run(0).directory(root, QUICK_SETTINGS) / "result.json").read_text())
+    assert result["episodes_trained"] == QUICK_SETTINGS.episodes and result["sessions"] == 1
+    assert (root / "examples.png").is_file()
+    assert "![examples](examples.png)" in (root / "results.md").read_text()
 
 
 def test_without_ray_the_commands_run_and_name_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:

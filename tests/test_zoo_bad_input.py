@@ -101,6 +101,7 @@ TUNE_CASES = {
         "--hyperparams",
         "policy='CnnPolicy'",
     ),
+    "ray not an address": (["--ray", "head"], "--ray", "'head' is not a Ray address; expected HOST:PORT"),
     "sample-burn-in without sequences": (["--sample-burn-in"], "--sample-burn-in", "add --sample-sequence"),
 }
 

@@ -1,6 +1,7 @@
 """Reproduction of the experiments of Wang, Everett and How (2019), R-MADDPG, on the arrival task.
 
-``python -m benchmarks.paper EXPERIMENT --seeds 4 --episodes N --out benchmarks/results [--quick] [--jobs J]``
+``python -m benchmarks.paper EXPERIMENT --seeds 4 --episodes N --out benchmarks/results [--quick] [--jobs J]
+[--ray [ADDRESS]]``
 
 * ``observability``: MADDPG, MADDPG on 4 stacked frames, recurrent actor, recurrent critic and R-MADDPG,
   under full and partial observation (20 messages) -- the paper's Figure 2;
@@ -21,7 +22,8 @@ Every run trains in resumable chunks (:mod:`benchmarks.paper.training`) and writ
 ``config.json``, ``model.zip``, the paired evaluation (:mod:`benchmarks.paper.evaluation`) and, last,
 ``result.json``; a second invocation skips the runs whose ``result.json`` exists and resumes the others
 from their last checkpoint. Figures (PNG) and ``results.md`` are drawn
-from the finished runs after every invocation (:mod:`benchmarks.paper.plots`).
+from the finished runs after every invocation (:mod:`benchmarks.paper.plots`). ``--ray`` trains the runs
+as Ray tasks, on a Ray started in the command or on a cluster (:func:`benchmarks.paper.training.sweep`).
 
 The paper's settings (batches of 256 episodes, one update per episode, ~15k episodes) take hours per run
 on a small CPU; :data:`~benchmarks.paper.experiments.DEFAULT_SETTINGS` are the scaled-down ones chosen by a
