@@ -26,7 +26,9 @@ def timed(mode: str, jobs: int) -> float:
         extra = ["--jobs", str(jobs)] + (["--ray"] if mode == "ray" else [])
         start = time.perf_counter()
         command = [sys.executable, "-m", "benchmarks.paper", *GRID, "--out", out, *extra]
-        subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(command)} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
         return time.perf_counter() - start
 
 

@@ -54,7 +54,8 @@ def connect(address: str | None, num_cpus: int | None = None) -> Iterator[Module
             ray.init(address=address)
         else:
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-            ray.init(num_cpus=num_cpus, include_dashboard=False)
+            # "local": a Ray of its own, never one that ray start left running on this machine
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     except (ConnectionError, ValueError) as error:
         raise SystemExit(f"--ray {address or ''}: cannot start or join Ray: {error}") from None
     try:

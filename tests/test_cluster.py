@@ -59,7 +59,7 @@ def our_processes(marker: str) -> list[int]:
     return pids
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def cluster() -> Iterator[str]:
     """A head (1 CPU) and a worker node (1 CPU) on this machine, each ``ray start --block`` in a process
     group of its own; afterwards, even on failure, both groups are killed, then any process still naming
@@ -139,7 +139,15 @@ SAME += ("greedy_return", "sampled_return", "greedy_team_dist", "sampled_team_di
 
 
 @pytest.mark.cluster
-def test_benchmark_runs_on_the_cluster_equal_the_local_ones(
+def test_a_local_cluster_trains_and_tunes_as_the_local_path(
+    cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """One test, so that the suite's parallel workers never start two clusters."""
+    benchmark_runs_equal_the_local_ones(cluster, tmp_path / "paper", monkeypatch, capsys)
+    two_workers_tune_as_the_local_path(cluster, tmp_path / "zoo")
+
+
+def benchmark_runs_equal_the_local_ones(
     cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     """Two quick runs as Ray tasks, one from scratch and one resumed from a kill, end as the same runs
@@ -174,10 +182,10 @@ def test_benchmark_runs_on_the_cluster_equal_the_local_ones(
     ]
 
 
-@pytest.mark.cluster
-def test_two_ray_workers_tune_a_study_as_the_local_path(cluster: str, tmp_path: Path) -> None:
+def two_workers_tune_as_the_local_path(cluster: str, tmp_path: Path) -> None:
     """Two workers as Ray tasks share one study (a journal file every node sees); the same trials, with
     their sampled values enqueued, tuned in this process get the same values."""
+    tmp_path.mkdir()
     ray_journal, local_journal = str(tmp_path / "ray.log"), str(tmp_path / "local.log")
     args = [*TINY, "--n-trials", "2", "--pruner", "none", "--sampler", "random"]
     tune.main(

@@ -25,10 +25,11 @@ poor trials early. The last evaluation's metrics are kept on the trial as ``eval
 ``<log-folder>/<algo>/studies/<study-name>/journal.log``; ``--storage`` takes another journal path or an
 SQLAlchemy URL (``postgresql+psycopg://user@host/db``). The study is created or joined
 (``load_if_exists``), so any number of processes, on any number of machines, tune one study together;
-``--n-jobs`` adds threads in a process. Every finished trial is in the storage the moment it ends. A
-killed worker loses only its running trial, which becomes FAIL: through Optuna's heartbeat on RDB
-storages, for a journal file as soon as another worker on the same host starts or ends a trial, and on
-every storage when the worker died before recording itself on the trial
+``--n-jobs`` adds threads in a process, or with ``--ray [ADDRESS]`` workers as Ray tasks, on a Ray
+started in the process or on a cluster (:func:`~sb3_rmaddpg.zoo.worker.run_on_ray`). Every finished trial
+is in the storage the moment it ends. A killed worker loses only its running trial, which becomes FAIL:
+through Optuna's heartbeat on RDB storages, for a journal file as soon as another worker on the same host
+starts or ends a trial, and on every storage when the worker died before recording itself on the trial
 (:data:`~sb3_rmaddpg.zoo.utils.ORPHAN_GRACE_SECONDS` after the trial's start).
 
 **Trial count.** ``--n-trials`` caps this process's trials (as in rl-zoo); ``--max-total-trials N``

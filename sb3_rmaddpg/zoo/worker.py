@@ -193,5 +193,9 @@ def run_on_ray(args: argparse.Namespace) -> list[int]:
         seeds = [None if args.sampler_seed is None else args.sampler_seed + k for k in range(n_workers)]
         print(f"Ray: {n_workers} worker(s) of {shares} trial(s)")
         task = ray.remote(num_cpus=1)(ray_worker)
-        numbers = ray.get([task.remote(args, n, seed) for n, seed in zip(shares, seeds)])
+        try:
+            numbers = ray.get([task.remote(args, n, seed) for n, seed in zip(shares, seeds)])
+        except KeyboardInterrupt:  # leaving Ray stops the workers; their running trials become FAIL
+            print("Interrupted: the finished trials are in the storage")
+            return []
     return sorted(number for worker in numbers for number in worker)
