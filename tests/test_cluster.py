@@ -76,11 +76,12 @@ def cluster() -> Iterator[str]:
     nodes: list[subprocess.Popen] = []
 
     def start(*args: str) -> None:
-        log = open(Path(temp) / f"node{len(nodes)}.log", "w")  # noqa: SIM115 (the node outlives this call)
-        command = ["ray", "start", *args, *common]
-        nodes.append(
-            subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        )
+        command = [str(Path(sys.executable).parent / "ray"), "start", *args, *common]
+        with open(Path(temp) / f"node{len(nodes)}.log", "w") as log:
+            popen = subprocess.Popen(
+                command, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+            )
+        nodes.append(popen)
 
     try:
         start(
@@ -94,9 +95,9 @@ def cluster() -> Iterator[str]:
             str(free_port()),
             "--disable-usage-stats",
         )
-        start("--address", address)
         deadline = time.monotonic() + START_TIMEOUT_S
-        ray.init(address=address)
+        ray.init(address=address)  # waits for the head
+        start("--address", address)
         try:
             while sum(node["Alive"] for node in ray.nodes()) < 2:
                 if time.monotonic() > deadline or any(node.poll() is not None for node in nodes):
