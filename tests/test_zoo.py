@@ -23,6 +23,7 @@ import yaml
 from optuna.trial import TrialState
 
 from sb3_rmaddpg.zoo import compare_defaults, train, tune
+from sb3_rmaddpg.zoo import worker as zoo_worker
 from sb3_rmaddpg.zoo.cli import StoreDict
 from sb3_rmaddpg.zoo.study import StudyFull, check_room
 from sb3_rmaddpg.zoo.utils import ALGOS, fail_orphaned_trials, make_model, make_storage, read_hyperparams
@@ -137,7 +138,7 @@ def test_diverging_and_crashing_trials_do_not_stop_the_study(
             raise RuntimeError("simulated crash")
         return make_model(algo, hyperparams, env, seed, **kwargs)
 
-    monkeypatch.setattr(tune, "make_model", crash_trial_1)
+    monkeypatch.setattr(zoo_worker, "make_model", crash_trial_1)
     with pytest.warns(UserWarning, match="out of range"):
         study, out = run_tune(
             "--storage", storage, "--study-name", "faults", "--n-trials", "3", "--log-folder", str(tmp_path)

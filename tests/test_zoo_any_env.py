@@ -18,7 +18,7 @@ import pytest
 import yaml
 from optuna.trial import TrialState
 
-from sb3_rmaddpg.zoo import train, tune, utils
+from sb3_rmaddpg.zoo import train, tune, utils, worker
 from sb3_rmaddpg.zoo.utils import fail_orphaned_trials, make_storage
 
 pytest.importorskip("mpe2", reason="the mpe2 tasks come with the extra: pip install -e '.[extra]'")
@@ -112,7 +112,7 @@ def test_a_worker_whose_trials_all_fail_exits_non_zero_and_records_nothing(
 
     storage = ["--storage", str(tmp_path / "journal.log"), "--study-name", "s", "--log-folder", str(tmp_path)]
     with monkeypatch.context() as patch:
-        patch.setattr(tune, "make_model", broken)
+        patch.setattr(worker, "make_model", broken)
         with pytest.raises(SystemExit) as raised:
             quietly(tune.main, [*TINY_SPREAD, *storage, "--n-trials", "2"])
     assert raised.value.code == (
