@@ -12,6 +12,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
+#: Where an embedded Ray listens: a loopback address, so that nothing off this machine can reach it. Not
+#: 127.0.0.1, which Ray replaces with the machine's network address (``resolve_ip_for_localhost``).
+EMBEDDED_NODE_IP = "127.0.0.2"
 #: How to get Ray, for the error of a command run with ``--ray`` without it.
 INSTALL_HINT = 'pip install "sb3_rmaddpg[cluster]" (in a checkout: pip install -e ".[cluster]")'
 
@@ -42,8 +45,8 @@ def connect(address: str | None, num_cpus: int | None = None) -> Iterator[Module
     """Join the Ray cluster at ``address`` (``HOST:PORT`` of its head, or ``auto``), or, without one,
     start Ray inside this process with ``num_cpus`` CPUs (default: all); shut it down at the end.
 
-    The embedded Ray starts neither the dashboard nor usage reporting: a sweep on one machine needs
-    neither, and both cost CPU on a small shared machine.
+    The embedded Ray starts neither the dashboard nor usage reporting (a sweep on one machine needs
+    neither, and both cost CPU on a small shared machine) and listens on loopback only.
 
     :return: the ``ray`` module, connected
     :raises SystemExit: naming ``--ray`` and the address when no cluster answers there
@@ -55,7 +58,12 @@ def connect(address: str | None, num_cpus: int | None = None) -> Iterator[Module
         else:
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
             # "local": a Ray of its own, never one that ray start left running on this machine
-            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
+            ray.init(
+                address="local",
+                num_cpus=num_cpus,
+                include_dashboard=False,
+                _node_ip_address=EMBEDDED_NODE_IP,
+            )
     except (ConnectionError, ValueError) as error:
         raise SystemExit(f"--ray {address or ''}: cannot start or join Ray: {error}") from None
     try:

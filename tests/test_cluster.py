@@ -31,6 +31,7 @@ from benchmarks.paper import training
 from benchmarks.paper.__main__ import main, parse_args
 from benchmarks.paper.experiments import EXAMPLES_CONFIG, QUICK_SETTINGS, RunSpec
 from sb3_rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg import cluster as ray_cluster
 from sb3_rmaddpg.cluster import import_ray
 from sb3_rmaddpg.zoo import tune
 from sb3_rmaddpg.zoo.utils import make_storage
@@ -237,11 +238,21 @@ def two_workers_tune_as_the_local_path(cluster: str, tmp_path: Path) -> None:
 def test_the_paper_command_on_a_ray_started_inside_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
-    """``--ray`` without an address: the command starts Ray with ``--jobs`` CPUs, trains, reports as
-    without Ray, and leaves no Ray process behind."""
+    """``--ray`` without an address: the command starts Ray with ``--jobs`` CPUs on loopback only, trains,
+    reports as without Ray, and leaves no Ray process behind."""
     pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
     monkeypatch.setenv("RAY_TMPDIR", temp)  # its sessions here, not in /tmp/ray
+    node_ips: list[str] = []
+    embedded = ray_cluster.connect
+
+    @contextlib.contextmanager
+    def recording_nodes(*args, **kwargs):
+        with embedded(*args, **kwargs) as ray:
+            node_ips.extend(node["NodeManagerAddress"] for node in ray.nodes())
+            yield ray
+
+    monkeypatch.setattr(ray_cluster, "connect", recording_nodes)
     try:
         main(["examples", "--quick", "--seeds", "1", "--out", str(tmp_path), "--ray", "--jobs", "1"])
         assert our_processes(temp) == []
@@ -250,6 +261,7 @@ def test_the_paper_command_on_a_ray_started_inside_it(
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(temp, ignore_errors=True)
+    assert node_ips and all(ip.startswith("127.") for ip in node_ips), node_ips
     out = capsys.readouterr().out
     assert "Ray: 1 run(s) at once on 1 node(s)" in out and "1/1 done, 0 running" in out
     root = tmp_path / "paper-quick"
