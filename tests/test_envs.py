@@ -1,6 +1,9 @@
 """Tests of the simultaneous-arrival env: observations, reward, seeding and the three views (its budget rule
 is tested in test_budget.py, together with the communication wrapper's)."""
 
+import copy
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -134,8 +137,8 @@ def rollout(env: SimultaneousArrivalEnv, seed: int, actions: np.ndarray) -> list
     return trajectory
 
 
-def random_actions(n_steps: int, n_envs: int = 1, seed: int = 0) -> np.ndarray:
-    return np.random.default_rng(seed).integers(0, [5, 2], size=(n_steps, n_envs, 2, 2))
+def random_actions(n_steps: int, n_envs: int = 1, seed: int = 0, n_agents: int = 2) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, [5, 2], size=(n_steps, n_envs, n_agents, 2))
 
 
 def test_seeding_reproduces():
@@ -148,6 +151,31 @@ def test_seeding_reproduces():
     small, large = ArrivalCore(2).reset(seeds=3), ArrivalCore(5).reset(seeds=3)
     np.testing.assert_array_equal(small, large[:2])
     np.testing.assert_array_equal(large[4], env.reset(seed=7)[0])
+
+
+@pytest.mark.parametrize(
+    "duplicate", [lambda core: pickle.loads(pickle.dumps(core)), copy.deepcopy], ids=["pickle", "deepcopy"]
+)
+def test_a_copied_core_resets_and_steps_like_the_original(duplicate):
+    """A copy taken mid-episode continues exactly as the original, resets included (the positions and goal
+    must stay views of the copy's own state, not arrays of their own)."""
+    core = ArrivalCore(3, n_agents=3, comm_budget=4, max_steps=4)
+    core.reset(seeds=1)
+    actions = random_actions(12, n_envs=3, n_agents=3)
+    core.step(actions[0])
+    clone = duplicate(core)
+    for k, batch in enumerate(actions[1:]):
+        expected, got = core.step(batch), clone.step(batch)
+        for want, have in zip(expected[:3], got[:3]):
+            np.testing.assert_array_equal(have, want)
+        for key in expected[3]:
+            np.testing.assert_array_equal(got[3][key], expected[3][key])
+        done = np.flatnonzero(expected[2]) if k != 1 else [1]  # a reset mid-episode too
+        if len(done):
+            np.testing.assert_array_equal(clone.reset(done), core.reset(done))
+        np.testing.assert_array_equal(clone.positions, core.positions)
+        np.testing.assert_array_equal(clone.goal, core.goal)
+    assert not np.shares_memory(clone.positions, core.positions)
 
 
 def test_the_three_views_agree():

@@ -17,6 +17,7 @@ Timing within a step (the physical and verbal actions of step t are chosen toget
 """
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -134,8 +135,7 @@ class ArrivalCore:
         self._messages = slice(2 * m + 2, 4 * m + 2)
         self._budget_row = 4 * m + 2
         self._state = np.zeros((4 * m + 3, n_envs))
-        self.positions = self._state[: 2 * m].reshape(2, m, n_envs).transpose(2, 1, 0)
-        self.goal = self._state[self._goal_x : self._goal_y + 1].T
+        self._bind_views()
         self.sent = np.zeros((n_envs, m), dtype=bool)
 
         # Agent i observes [x_i, y_i, goal, one (x, y) slot per teammate j != i in index order, budget].
@@ -153,6 +153,23 @@ class ArrivalCore:
         self.rngs = [np.random.default_rng() for _ in range(n_envs)]
         self.budget = TeamBudget(n_envs, comm_budget)
         self.steps = np.zeros(n_envs, dtype=np.int64)
+
+    def _bind_views(self) -> None:
+        """Make ``positions`` and ``goal`` views of ``_state``, so that writing them moves the agents."""
+        m = self.n_agents
+        self.positions = self._state[: 2 * m].reshape(2, m, self.n_envs).transpose(2, 1, 0)
+        self.goal = self._state[self._goal_x : self._goal_y + 1].T
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickle (and deepcopy) would store the views as arrays of their own, cut off from ``_state``: a
+        # restored core's resets would then write positions that its observations and rewards never read.
+        state = self.__dict__.copy()
+        del state["positions"], state["goal"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def reset(
         self,
