@@ -1,17 +1,22 @@
-"""The budget rule, one set of cases run against both channels that spend it: the batched arrival core and the
-communication wrapper for any PettingZoo env (here on mpe2's simple_spread_v4). Both go through
-``sb3_rmaddpg/envs/budget.py``; these tests check that each reads it out the same way."""
+"""The budget rule, one set of cases run against both channels that spend it: the batched arrival core and
+the communication wrapper for any PettingZoo env (on mpe2's simple_spread_v4, and on the arrival task itself,
+whose PettingZoo view is built through it). Both go through ``sb3_rmaddpg/envs/budget.py``; these tests check
+that each reads it out the same way, and that the arrival task built through the wrapper is the batched
+core's."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
-from arrival_golden import CONFIGS, rollout
+from arrival_golden import CONFIGS, WrappedArrival, rollout
+from gymnasium import spaces
 from mpe2 import simple_spread_v4
 
 from sb3_rmaddpg.envs import ArrivalCore
+from sb3_rmaddpg.envs.arrival_v0 import parallel_env
 from sb3_rmaddpg.envs.budget import deliver_messages
 from sb3_rmaddpg.envs.channel import CommChannel, simple_spread_slices
+from sb3_rmaddpg.envs.gym_arrival import arrival_spaces
 
 
 class ArrivalTeam:
@@ -60,6 +65,14 @@ class WrapperTeam:
         return self.reading(obs, infos[self.env.possible_agents[0]]["messages_sent"])
 
 
+class WrappedArrivalTeam(WrapperTeam):
+    """The arrival task's PettingZoo view, built through CommChannel: its slots hold -1 when silent."""
+
+    def __init__(self, n_agents: int, comm_budget: int | None, max_steps: int) -> None:
+        arrival = parallel_env(n_agents=n_agents, comm_budget=comm_budget, max_steps=max_steps)
+        self.env, self.n_agents = arrival.channel, n_agents
+
+
 def _by_sender(arrived: np.ndarray) -> np.ndarray:
     """``(receiver, teammate slot)`` flags -> ``(receiver, sender)``, the diagonal False."""
     n = len(arrived)
@@ -69,7 +82,7 @@ def _by_sender(arrived: np.ndarray) -> np.ndarray:
     return out
 
 
-TEAMS = {"arrival": ArrivalTeam, "wrapper": WrapperTeam}
+TEAMS = {"arrival": ArrivalTeam, "wrapper": WrapperTeam, "arrival-wrapped": WrappedArrivalTeam}
 
 
 def test_deliver_messages_lowest_index_first():
@@ -148,3 +161,49 @@ def test_arrival_observations_unchanged_since_the_budget_moved(name):
     ``budget.TeamBudget`` (commit 0586004), for the same seeds and actions, resets included."""
     recorded = np.load(Path(__file__).parent / "data" / "arrival_observations.npz")[name]
     np.testing.assert_array_equal(rollout(ArrivalCore, **CONFIGS[name]), recorded)
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_arrival_built_through_the_wrappers_gives_the_recorded_observations(name):
+    """The PettingZoo arrival env (base env + HideObservation + CommChannel) replays the recorded batched
+    observations exactly, for the same seeds and actions, resets included."""
+    recorded = np.load(Path(__file__).parent / "data" / "arrival_observations.npz")[name]
+    np.testing.assert_array_equal(rollout(WrappedArrival, **CONFIGS[name]), recorded)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [{**config, "reward": reward} for config, reward in zip(CONFIGS.values(), ["paper", "original"] * 3)],
+    ids=list(CONFIGS),
+)
+def test_arrival_built_through_the_wrappers_equals_the_batched_core(config):
+    """Spaces, observations, rewards, truncations and the budget arithmetic (messages sent, budget left) of
+    the wrapper path equal the vectorised core's step for step: the batched VecEnv may keep its fast path."""
+    n_envs, max_steps = 3, 6
+    core, wrapped = (
+        ArrivalCore(n_envs, max_steps=max_steps, **config),
+        WrappedArrival(n_envs, max_steps=max_steps, **config),
+    )
+    obs_space, action_space = arrival_spaces(core)
+    for i, agent in enumerate(wrapped.envs[0].possible_agents):
+        space = wrapped.envs[0].observation_space(agent)
+        np.testing.assert_array_equal(space.low, obs_space.low[i])
+        np.testing.assert_array_equal(space.high, obs_space.high[i])
+        assert wrapped.envs[0].action_space(agent) == spaces.MultiDiscrete(action_space.nvec[i])
+    np.testing.assert_array_equal(wrapped.reset(seeds=5), core.reset(seeds=5))
+    rng = np.random.default_rng(0)
+    for _ in range(2 * max_steps + 1):
+        # Mostly talking, so that small budgets run out with simultaneous senders.
+        actions = np.stack(
+            [rng.integers(0, 5, (n_envs, core.n_agents)), rng.random((n_envs, core.n_agents)) < 0.7], -1
+        )
+        expected, got = core.step(actions.astype(np.int64)), wrapped.step(actions.astype(np.int64))
+        for want, have in zip(expected[:3], got[:3]):
+            np.testing.assert_array_equal(have, want)
+        assert expected[3].keys() == got[3].keys()
+        for key in expected[3]:
+            np.testing.assert_array_equal(got[3][key], expected[3][key], err_msg=key)
+        if expected[2].any():
+            np.testing.assert_array_equal(
+                wrapped.reset(np.flatnonzero(expected[2])), core.reset(np.flatnonzero(expected[2]))
+            )

@@ -301,3 +301,10 @@ def test_rendering():
         assert SimultaneousArrivalEnv().render() is None
     images = ArrivalVecEnv(2, render_mode="rgb_array").get_images()
     assert len(images) == 2 and images[0].shape == frame.shape
+    # The PettingZoo view rings the agents whose message its channel delivered in the last step.
+    zoo_env = parallel_env(render_mode="rgb_array")
+    zoo_env.reset(seed=0)
+    zoo_env.step({"agent_0": [PLUS_X, TALK], "agent_1": [NONE, SILENT]})
+    core = zoo_env.base.env.core
+    ringed = render_frame(core.positions[0], core.goal[0], np.array([True, False]))
+    np.testing.assert_array_equal(zoo_env.render(), ringed)

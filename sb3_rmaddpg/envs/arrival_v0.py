@@ -2,8 +2,22 @@
 PettingZoo view of the simultaneous-arrival task: agents ``agent_0`` .. ``agent_{n-1}``, each with its own
 observation and ``MultiDiscrete([5, 2])`` action, all receiving the team reward.
 
-It adapts :class:`~sb3_rmaddpg.envs.gym_arrival.SimultaneousArrivalEnv`, so seeding, validation and
-rendering are the Gymnasium view's and the dynamics the shared core's.
+It is built from the package's generic wrappers, so that the paper's task is one instance of "a channel and
+partial observation added to an env" rather than a second implementation of them:
+
+* :class:`ArrivalBaseEnv`: the task with no channel and nothing hidden. Every agent moves
+  (``Discrete(5)``) and sees ``[own position, goal, every teammate's position]``;
+* :class:`~sb3_rmaddpg.envs.channel.HideObservation` hides the teammates (``observability="partial"``);
+* :class:`~sb3_rmaddpg.envs.channel.CommChannel` adds the verbal action, the team budget and one message
+  slot per teammate carrying the sender's position (``-1`` when none arrived);
+* with ``observability="full"`` the teammates stay visible and the (then redundant) slots are hidden instead,
+  so the budget is still spent and observed as in the paper's full-observation runs.
+
+The result equals the batched core's observations, rewards and budget arithmetic step for step (tests/
+test_budget.py, against the observations recorded in tests/data/arrival_observations.npz). The batched
+views (:class:`~sb3_rmaddpg.envs.vec_env.ArrivalVecEnv`, the Gymnasium env) keep the core's vectorised
+channel: one NumPy call per step for thousands of envs is what the wrappers' per-agent Python cannot give,
+and that equality test is what keeps the two from drifting apart.
 """
 
 from typing import Any
@@ -11,39 +25,49 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from sb3_rmaddpg.envs.arrival import N_PHYSICAL, NO_MESSAGE, check_arrival_args
+from sb3_rmaddpg.envs.channel import CommChannel, HideObservation
 from sb3_rmaddpg.envs.gym_arrival import SimultaneousArrivalEnv
-from sb3_rmaddpg.envs.rendering import RENDER_MODES
+from sb3_rmaddpg.envs.rendering import RENDER_MODES, check_render_mode, render_frame
+
+#: Where an agent's own position sits in its observation: what a message carries.
+POSITION = slice(0, 2)
 
 
-class ArrivalParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
+class ArrivalBaseEnv(ParallelEnv[str, np.ndarray, np.int64]):
     """
-    Simultaneous arrival as a PettingZoo ``ParallelEnv``; takes the keyword arguments of
-    :class:`~sb3_rmaddpg.envs.gym_arrival.SimultaneousArrivalEnv`.
+    The arrival task with no channel: physical actions only (``Discrete(5)``), every teammate's position
+    always seen, no budget. Its dynamics, seeding and reward are the Gymnasium view's (one core env).
 
-    Each agent's info holds the team metrics. On truncation ``agents`` becomes empty.
+    :param n_agents: agents per team
+    :param max_steps: episode length
+    :param reward: ``"paper"`` or ``"original"`` (see :class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
+    :param render_mode: None or ``"rgb_array"``
     """
 
-    metadata = {"name": "arrival_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
+    metadata = {"name": "arrival_base_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        self.env = SimultaneousArrivalEnv(render_mode=render_mode, **kwargs)
+    def __init__(
+        self, n_agents: int = 2, max_steps: int = 100, reward: str = "paper", render_mode: str | None = None
+    ) -> None:
+        # A zero budget: the core never sends, and its budget field (dropped here) is the channel's business.
+        self.env = SimultaneousArrivalEnv(n_agents, "full", 0, max_steps, reward, render_mode)
         self.render_mode = render_mode
-        joint_obs, joint_action = self.env.observation_space, self.env.action_space
-        self.possible_agents = [f"agent_{i}" for i in range(self.env.core.n_agents)]
+        self.possible_agents = [f"agent_{i}" for i in range(n_agents)]
         self.agents: list[str] = []
+        joint = self.env.observation_space
         self.observation_spaces = {
-            agent: spaces.Box(joint_obs.low[i], joint_obs.high[i], dtype=np.float32)
+            agent: spaces.Box(joint.low[i, :-1], joint.high[i, :-1], dtype=np.float32)
             for i, agent in enumerate(self.possible_agents)
         }
-        self.action_spaces = {
-            agent: spaces.MultiDiscrete(joint_action.nvec[i]) for i, agent in enumerate(self.possible_agents)
-        }
+        self.action_spaces = {agent: spaces.Discrete(N_PHYSICAL) for agent in self.possible_agents}
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
 
-    def action_space(self, agent: str) -> spaces.MultiDiscrete:
+    def action_space(self, agent: str) -> spaces.Discrete:
         return self.action_spaces[agent]
 
     def reset(
@@ -51,36 +75,29 @@ class ArrivalParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         obs, _ = self.env.reset(seed=seed, options=options)
         self.agents = self.possible_agents[:]
-        return dict(zip(self.agents, obs)), {agent: {} for agent in self.agents}
+        return dict(zip(self.agents, obs[:, :-1])), {agent: {} for agent in self.agents}
 
-    def step(
-        self, actions: dict[str, np.ndarray]
-    ) -> tuple[
-        dict[str, np.ndarray],
-        dict[str, float],
-        dict[str, bool],
-        dict[str, bool],
-        dict[str, dict[str, Any]],
-    ]:
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """
-        :param actions: one ``[physical, verbal]`` action per live agent
+        :param actions: one physical action per agent
         :raises ValueError: if an agent's action is missing (all agents act every step)
         """
         missing = [agent for agent in self.possible_agents if agent not in actions]
         if missing:
             raise ValueError(f"actions must hold an action for every agent; missing {missing}")
-        obs, reward, terminated, truncated, info = self.env.step(
-            np.stack([actions[agent] for agent in self.possible_agents])
-        )
+        physical = np.array([actions[agent] for agent in self.possible_agents]).reshape(-1)
+        joint = np.stack([physical, np.zeros_like(physical)], axis=1)
+        obs, reward, terminated, truncated, info = self.env.step(joint)
         agents = self.agents
         if terminated or truncated:
             self.agents = []
+        team = {"team_dist": info["team_dist"], "team_diff": info["team_diff"]}
         return (
-            dict(zip(agents, obs)),
+            dict(zip(agents, obs[:, :-1])),
             dict.fromkeys(agents, reward),
             dict.fromkeys(agents, terminated),
             dict.fromkeys(agents, truncated),
-            {agent: dict(info) for agent in agents},
+            {agent: dict(team) for agent in agents},
         )
 
     def render(self) -> np.ndarray | None:
@@ -88,6 +105,49 @@ class ArrivalParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     def close(self) -> None:
         self.env.close()
+
+
+class ArrivalParallelEnv(BaseParallelWrapper):
+    """
+    Simultaneous arrival as a PettingZoo ``ParallelEnv``: :class:`ArrivalBaseEnv` with the generic
+    partial-observation and channel wrappers (see the module docstring); takes the keyword arguments of
+    :class:`~sb3_rmaddpg.envs.gym_arrival.SimultaneousArrivalEnv`.
+
+    Each agent's info holds the team metrics. On truncation ``agents`` becomes empty. :attr:`base` and
+    :attr:`channel` are the layers it is made of.
+
+    :raises ValueError: if an argument is outside its allowed values, naming it
+    """
+
+    metadata = {"name": "arrival_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        n_agents: int = 2,
+        observability: str = "partial",
+        comm_budget: int | None = 20,
+        max_steps: int = 100,
+        reward: str = "paper",
+    ) -> None:
+        check_arrival_args(1, n_agents, observability, comm_budget, max_steps, reward)
+        check_render_mode(render_mode)
+        self.base = ArrivalBaseEnv(n_agents, max_steps, reward, render_mode)
+        teammates = slice(4, 2 + 2 * n_agents)
+        seen = self.base if observability == "full" else HideObservation(self.base, {"teammates": teammates})
+        self.channel = CommChannel(seen, comm_budget, message=POSITION, no_message=NO_MESSAGE)
+        slots = slice(2 + 2 * n_agents, 4 * n_agents)
+        super().__init__(
+            self.channel if observability == "partial" else HideObservation(self.channel, {"slots": slots})
+        )
+        self.render_mode = render_mode
+
+    def render(self) -> np.ndarray | None:
+        """The base env's frame, with the messages that got through in the last step marked."""
+        if self.render_mode is None:
+            return self.base.render()
+        core = self.base.env.core
+        return render_frame(core.positions[0], core.goal[0], self.channel.sent)
 
 
 def parallel_env(render_mode: str | None = None, **kwargs: Any) -> ArrivalParallelEnv:

@@ -8,6 +8,7 @@ senders served lowest index first, 0 = no messages, None = unlimited). :class:`H
 named slices of each agent's observation (its teammates' features), for tasks that have no partial
 observability of their own. Stacked, ``CommChannel(HideObservation(env, ...), message=...)`` gives the
 arrival task's setting on any env: an agent sees a teammate only through the messages the budget allows.
+The arrival env's own PettingZoo view (:mod:`~sb3_rmaddpg.envs.arrival_v0`) is built exactly this way.
 
 Timing follows the arrival env: the physical and verbal actions of a step are chosen together, and a
 message delivered in step t carries the sender's observation *after* that step (as in the arrival env,
@@ -102,9 +103,11 @@ class CommChannel(BaseParallelWrapper):
 
     Agent i's observation becomes ``[its own (flat) observation, one slot per teammate j != i in
     possible_agents order, budget]``; a slot is ``[arrived, content...]``: ``arrived`` is 1.0 in the step
-    after j's message got through and the content is what it carried, else both are zero. ``budget`` is the
-    fraction of the team's messages left (1.0 when unlimited, 0.0 with a zero budget). Each agent's info gets
-    ``messages_sent`` (this episode, the team) and ``budget_left``.
+    after j's message got through and the content is what it carried, else both are zero (with
+    ``no_message`` set, a slot is the content alone, ``no_message`` in every entry when none arrived).
+    ``budget`` is the fraction of the team's messages left (1.0 when unlimited, 0.0 with a zero budget).
+    Each agent's info gets ``messages_sent`` (this episode, the team) and ``budget_left``; :attr:`sent`
+    marks who got a message out in the last step (for rendering).
 
     :param env: a ParallelEnv with Box observations and Discrete, 1-D MultiDiscrete or 1-D Box actions
     :param comm_budget: messages per episode shared by the team, 0 for none, None for unlimited
@@ -113,6 +116,9 @@ class CommChannel(BaseParallelWrapper):
         give the agents ``n_symbols`` symbols to choose from instead.
     :param n_symbols: with no ``message``, each message is one of this many symbols, chosen by the verbal
         action (0 = silent, s = send symbol s - 1) and delivered one-hot
+    :param no_message: None for flagged slots, or the value an empty slot holds in every entry instead of a
+        flag (the arrival env's layout: -1.0, a position its agents cannot mistake at the start); a message
+        whose every entry equals it reads as none in :meth:`delivered`
     :raises ValueError: if an argument or a space is not supported, naming it
     """
 
@@ -122,6 +128,7 @@ class CommChannel(BaseParallelWrapper):
         comm_budget: int | None = 20,
         message: slice | MessageFn | None = None,
         n_symbols: int | None = None,
+        no_message: float | None = None,
     ) -> None:
         super().__init__(env)
         if (message is None) == (n_symbols is None):
@@ -133,27 +140,36 @@ class CommChannel(BaseParallelWrapper):
             raise ValueError(f"n_symbols must be an int >= 1, got {n_symbols!r}")
         if message is not None and not (isinstance(message, slice) or callable(message)):
             raise ValueError(f"message must be a slice or a function of the observation, got {message!r}")
+        is_number = isinstance(no_message, (int, float, np.number)) and not isinstance(no_message, bool)
+        if no_message is not None and not (is_number and np.isfinite(no_message)):
+            raise ValueError(
+                f"no_message must be a finite number or None (flagged slots), got {no_message!r}"
+            )
         self.budget = TeamBudget(1, comm_budget)
         self.comm_budget = comm_budget
-        self.message, self.n_symbols = message, n_symbols
+        self.message, self.n_symbols, self.no_message = message, n_symbols, no_message
         self.n_verbal = 2 if n_symbols is None else 1 + n_symbols
         self._base_action_spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
         self._action_spaces = {agent: self._combined(agent) for agent in env.possible_agents}
         content = {agent: self._content_bounds(agent) for agent in env.possible_agents}
-        self._slot_widths = {agent: 1 + len(low) for agent, (low, _) in content.items()}
+        flag = 1 if no_message is None else 0
+        empty = 0.0 if no_message is None else no_message
+        self._slot_widths = {agent: flag + len(low) for agent, (low, _) in content.items()}
         self._spaces = {}
         for i, agent in enumerate(env.possible_agents):
             box = _box_of(env, agent, "CommChannel")
             lows, highs = [box.low.ravel()], [box.high.ravel()]
             for sender in self._teammates(i):
-                lows += [[0.0], np.minimum(content[sender][0], 0.0)]
-                highs += [[1.0], np.maximum(content[sender][1], 0.0)]
+                lows += [[0.0] * flag, np.minimum(content[sender][0], empty)]
+                highs += [[1.0] * flag, np.maximum(content[sender][1], empty)]
             lows.append([0.0])
             highs.append([1.0])
             self._spaces[agent] = spaces.Box(
                 np.concatenate(lows).astype(np.float32), np.concatenate(highs).astype(np.float32)
             )
         self._slots: dict[str, np.ndarray] = {}
+        #: bool ``(n_agents,)`` in possible_agents order: whose message got through in the last step.
+        self.sent = np.zeros(len(env.possible_agents), dtype=bool)
 
     def _teammates(self, i: int) -> list[str]:
         return [agent for j, agent in enumerate(self.env.possible_agents) if j != i]
@@ -227,7 +243,10 @@ class CommChannel(BaseParallelWrapper):
         return out
 
     def _silence(self) -> None:
-        self._slots = {agent: np.zeros(width, dtype=np.float32) for agent, width in self._slot_widths.items()}
+        empty = 0.0 if self.no_message is None else self.no_message
+        self._slots = {
+            agent: np.full(width, empty, dtype=np.float32) for agent, width in self._slot_widths.items()
+        }
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -235,6 +254,7 @@ class CommChannel(BaseParallelWrapper):
         obs, infos = self.env.reset(seed=seed, options=options)
         self.budget.reset()
         self._silence()
+        self.sent = np.zeros(len(self.env.possible_agents), dtype=bool)
         return self._observe(obs), infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -248,11 +268,12 @@ class CommChannel(BaseParallelWrapper):
         obs, rewards, terminations, truncations, infos = self.env.step(base_actions)
         agents = self.env.possible_agents
         wants = np.array([[verbal.get(agent, 0) > 0 for agent in agents]])
-        sent = self.budget.spend(wants)[0]
+        self.sent = self.budget.spend(wants)[0]
         self._silence()
-        for agent, delivered in zip(agents, sent):
+        flag = [1.0] if self.no_message is None else []
+        for agent, delivered in zip(agents, self.sent):
             if delivered and agent in obs:
-                self._slots[agent] = np.concatenate([[1.0], self._content(agent, obs[agent], verbal[agent])])
+                self._slots[agent] = np.concatenate([flag, self._content(agent, obs[agent], verbal[agent])])
         metrics = {
             "messages_sent": int(self.budget.messages_sent[0]),
             "budget_left": float(self.budget.fraction()[0]),
@@ -271,8 +292,10 @@ class CommChannel(BaseParallelWrapper):
         for sender in self._teammates(i):
             width = self._slot_widths[sender]
             slot = np.asarray(observation)[offset : offset + width]
-            if slot[0] > 0:
+            if self.no_message is None and slot[0] > 0:
                 messages[sender] = slot[1:]
+            elif self.no_message is not None and not np.all(slot == np.float32(self.no_message)):
+                messages[sender] = slot
             offset += width
         return messages
 
