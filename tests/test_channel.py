@@ -94,6 +94,20 @@ def test_symbols_arrive_one_hot():
     np.testing.assert_array_equal(heard["agent_1"], [1, 0, 0])
 
 
+def test_unflagged_slots_hold_no_message_until_one_arrives():
+    """With ``no_message`` (the arrival env's layout) a slot is the content alone, that value when empty."""
+    env = CommChannel(HideObservation(spread(), TEAMMATES), 1, message=SLICES["position"], no_message=-5.0)
+    obs, _ = env.reset(seed=0)
+    base_dim = env.env.observation_space("agent_0").shape[0]
+    assert env.observation_space("agent_0").shape == (base_dim + 2 * 2 + 1,)
+    np.testing.assert_array_equal(obs["agent_1"][base_dim:-1], -5.0)
+    obs, *_ = env.step({"agent_0": [0, 1], "agent_1": [0, 0], "agent_2": [0, 1]})  # one message left
+    np.testing.assert_array_equal(obs["agent_1"][base_dim : base_dim + 2], obs["agent_0"][SLICES["position"]])
+    np.testing.assert_array_equal(obs["agent_1"][base_dim + 2 : -1], -5.0)
+    assert list(env.delivered(obs["agent_1"], "agent_1")) == ["agent_0"] and env.sent.tolist() == [1, 0, 0]
+    assert all(env.observation_space(agent).contains(obs[agent]) for agent in env.agents)
+
+
 def test_box_actions_gain_verbal_entries():
     env = hidden_spread(comm_budget=None, continuous=True)
     space = env.action_space("agent_0")
@@ -123,6 +137,9 @@ def test_box_actions_gain_verbal_entries():
         (lambda: CommChannel(spread(), comm_budget=2.5, n_symbols=2), "comm_budget"),
         (lambda: CommChannel(spread(), message=slice(40, 42)), "message=slice"),
         (lambda: CommChannel(spread(), message=[2, 3]), "message must be a slice"),
+        (lambda: CommChannel(spread(), n_symbols=2, no_message="-1"), "no_message"),
+        (lambda: CommChannel(spread(), n_symbols=2, no_message=True), "no_message"),
+        (lambda: CommChannel(spread(), n_symbols=2, no_message=float("nan")), "no_message"),
         (lambda: HideObservation(spread(), {}), "hidden"),
         (lambda: HideObservation(spread(), {"far": slice(30, 40)}), "hidden\\['far'\\]"),
         (lambda: simple_spread_slices(0), "n_agents"),
