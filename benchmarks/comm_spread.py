@@ -60,7 +60,7 @@ EVAL_EPISODES = 50
 class Settings:
     """Training settings of every run, sized for a shared 2-core machine (see REPORT.md)."""
 
-    timesteps: int = 12_000
+    timesteps: int = 24_000
     n_envs: int = 8
     batch_size: int = 32
     learning_starts: int = 1_000
