@@ -1,0 +1,163 @@
+"""
+mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one update per 100 env steps, issue
+12's settings): this package against AgileRL's MADDPG and against the env itself, for :mod:`train_speed`.
+
+* **Speed.** Env steps per second acting only and with updates, at 1 and 8 envs, beside the raw env's own
+  speed with random actions (one PettingZoo ``parallel_env`` stepped in a loop; at 8 envs, 8 of them), in
+  alternating rounds so that load drifts hit every runner alike. Each runner first steps ``--warmup`` steps
+  untimed (filling its buffer past 1024 transitions), then ``--steps`` timed ones. AgileRL runs in its own
+  virtual environment (``AGILERL_PYTHON``, default ``/tmp/agvenv/bin/python``; :mod:`benchmarks.agilerl_maddpg`);
+  without it its rows say ``skipped: AgileRL not installed``. Ours at 8 envs is measured with SB3's
+  ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
+* **Returns.** ``--returns``: 300k training steps per seed for ours and AgileRL, the mean per-agent return
+  of the last 100 training episodes and of 20 evaluation episodes on fixed seeds. Each (runner, seed)
+  is written to ``results/spread_returns/<runner>_seed<seed>.json`` when it ends and skipped when present, so
+  the long run resumes where it stopped.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mpe2 import simple_spread_v4
+from stable_baselines3.common.vec_env import SubprocVecEnv
+
+from benchmarks.agilerl_maddpg import (
+    LEARNING_RATE,
+    RETURN_WINDOW,
+    SPREAD_BATCH,
+    SPREAD_BUFFER,
+    SPREAD_ENV,
+    SPREAD_STARTS,
+    TAU,
+    TRAIN_FREQ,
+    GAMMA,
+    Actor,
+    evaluate,
+)
+from sb3_rmaddpg.rmaddpg import RecurrentMADDPG
+
+ROOT = Path(__file__).resolve().parent.parent
+AGILERL_PYTHON = Path(os.environ.get("AGILERL_PYTHON", "/tmp/agvenv/bin/python"))
+SKIPPED = "skipped: AgileRL not installed"
+RETURNS_DIR = ROOT / "benchmarks" / "results" / "spread_returns"
+
+
+def agilerl_missing() -> str | None:
+    """Why AgileRL cannot run, or None: it needs its own interpreter with agilerl importable."""
+    if not AGILERL_PYTHON.exists():
+        return f"{SKIPPED} ({AGILERL_PYTHON} not found; set AGILERL_PYTHON)"
+    check = subprocess.run(
+        [str(AGILERL_PYTHON), "-c", "import agilerl.algorithms"], capture_output=True, text=True
+    )
+    return None if check.returncode == 0 else f"{SKIPPED} ({check.stderr.strip().splitlines()[-1]})"
+
+
+def run_agilerl(steps: int, seed: int, n_envs: int = 1, warmup: int = 0, **flags: Any) -> dict[str, Any]:
+    """:func:`benchmarks.agilerl_maddpg.train` in AgileRL's interpreter; its JSON record."""
+    command = [str(AGILERL_PYTHON), "-m", "benchmarks.agilerl_maddpg", "--steps", str(steps), "--seed", str(seed)]
+    command += ["--n-envs", str(n_envs), "--warmup", str(warmup)]
+    for flag, value in flags.items():
+        if value is True:
+            command.append(f"--{flag.replace('_', '-')}")
+        elif value not in (None, False):
+            command += [f"--{flag.replace('_', '-')}", str(value)]
+    out = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"AgileRL run failed ({' '.join(command)}):\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def ours_model(n_envs: int, seed: int, learning_starts: int, subprocess_envs: bool = False) -> RecurrentMADDPG:
+    """RecurrentMADDPG at AgileRL's settings: sequences of one step make ``batch_size`` count transitions;
+    with ``n_envs`` envs ``train_freq`` counts vector steps as AgileRL's ``learn_step // num_envs``."""
+    return RecurrentMADDPG(
+        "MlpPolicy",
+        simple_spread_v4.parallel_env,
+        env_kwargs=SPREAD_ENV,
+        n_envs=n_envs,
+        vec_env_cls=SubprocVecEnv if subprocess_envs else None,
+        batch_size=SPREAD_BATCH,
+        sequence_length=1,
+        buffer_size=SPREAD_BUFFER,
+        learning_starts=learning_starts,
+        policy_kwargs={"net_arch": [64], "lstm_hidden_size": 64},
+        stats_window_size=RETURN_WINDOW,
+        train_freq=max(TRAIN_FREQ // n_envs, 1),
+        learning_rate=LEARNING_RATE,
+        gamma=GAMMA,
+        tau=TAU,
+        seed=seed,
+        device="cpu",
+    )
+
+
+def run_ours(
+    steps: int, seed: int, n_envs: int = 1, warmup: int = 0, acting_only: bool = False, subprocess_envs: bool = False
+) -> tuple[dict[str, Any], Actor]:
+    """``warmup`` untimed then ``steps`` timed env steps of ``learn``; the record and a ``predict`` actor."""
+    model = ours_model(n_envs, seed, 10**12 if acting_only else SPREAD_STARTS, subprocess_envs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # acting only, learn() warns that it makes no updates
+        if warmup:
+            model.learn(warmup)
+        start = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=not warmup)
+        elapsed = time.perf_counter() - start
+    model.env.close()
+    record = {
+        "steps": steps,
+        "seconds": elapsed,
+        "steps_per_s": steps / elapsed,
+        # the Monitor's episode reward: the agents' mean (ParallelEnvToGym's reward) summed over the episode
+        "train_return": float(np.mean([info["r"] for info in model.ep_info_buffer])),
+    }
+    return record, lambda obs: model.predict(obs)[0]
+
+
+def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float]:
+    """The env alone: ``n_envs`` PettingZoo envs stepped in turn with random actions, reset when they end."""
+    envs = [simple_spread_v4.parallel_env(**SPREAD_ENV) for _ in range(n_envs)]
+    for k, env in enumerate(envs):
+        env.reset(seed=seed + k)
+    spaces = {agent: envs[0].action_space(agent) for agent in envs[0].possible_agents}
+    for k, space in enumerate(spaces.values()):
+        space.seed(seed + k)
+    start = time.perf_counter()
+    for _ in range(steps // n_envs):
+        for env in envs:
+            if not env.agents:
+                env.reset()
+            env.step({agent: spaces[agent].sample() for agent in env.agents})
+    elapsed = time.perf_counter() - start
+    return {"steps": steps // n_envs * n_envs, "seconds": elapsed, "steps_per_s": steps // n_envs * n_envs / elapsed}
+
+
+def run_returns(steps: int, seeds: list[int], runners: list[str], eval_episodes: int, out: Path) -> None:
+    """Train each runner for ``steps`` steps per seed; one JSON per (runner, seed), skipped when present."""
+    out.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        for runner in runners:
+            path = out / f"{runner}_seed{seed}.json"
+            if path.exists():
+                continue
+            start = time.time()
+            if runner == "agilerl":
+                record = run_agilerl(steps, seed, eval_episodes=eval_episodes)
+            else:
+                record, act = run_ours(steps, seed)
+                record["eval_return"] = evaluate(act, eval_episodes)
+            record |= {"runner": runner, "seed": seed, "wall_s": time.time() - start, "load_average_1min": os.getloadavg()[0]}
+            path.write_text(json.dumps(record, indent=2) + "\n")
+            print(f"{runner} seed {seed}: train {record['train_return']:.2f}, eval {record['eval_return']:.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    # python -m benchmarks.spread_speed RUNNER SEED...: the resumable returns run of one runner
+    run_returns(300_000, [int(s) for s in sys.argv[2:]], [sys.argv[1]], 20, RETURNS_DIR)
