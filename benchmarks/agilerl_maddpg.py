@@ -118,7 +118,9 @@ def train(
         next_obs, reward, termination, truncation, info = env.step(action)
         scores += np.nansum(np.column_stack([np.ravel(r) for r in reward.values()]), axis=1)
         transition = transition_to_tensordict(
-            MultiAgentTransition(obs=obs, action=raw_action, reward=reward, next_obs=next_obs, done=termination)
+            MultiAgentTransition(
+                obs=obs, action=raw_action, reward=reward, next_obs=next_obs, done=termination
+            )
         )
         transition.batch_size = th.Size([n_envs])
         memory.add(transition)
@@ -148,7 +150,9 @@ def train(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--steps", type=int, required=True, help="timed env steps")
     parser.add_argument("--warmup", type=int, default=0, help="untimed env steps first")
     parser.add_argument("--seed", type=int, default=0)

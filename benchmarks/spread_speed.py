@@ -6,8 +6,8 @@ mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one upd
   speed with random actions (one PettingZoo ``parallel_env`` stepped in a loop; at 8 envs, 8 of them), in
   alternating rounds so that load drifts hit every runner alike. Each runner first steps ``--warmup`` steps
   untimed (filling its buffer past 1024 transitions), then ``--steps`` timed ones. AgileRL runs in its own
-  virtual environment (``AGILERL_PYTHON``, default ``/tmp/agvenv/bin/python``; :mod:`benchmarks.agilerl_maddpg`);
-  without it its rows say ``skipped: AgileRL not installed``. Ours at 8 envs is measured with SB3's
+  virtual environment (``AGILERL_PYTHON``, default ``/tmp/agvenv/bin/python``;
+  :mod:`benchmarks.agilerl_maddpg`); without it its rows say ``skipped: AgileRL not installed``. Ours at 8 envs is measured with SB3's
   ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
 * **Returns.** ``--returns``: 300k training steps per seed for ours and AgileRL, the mean per-agent return
   of the last 100 training episodes and of 20 evaluation episodes on fixed seeds. Each (runner, seed)
@@ -29,6 +29,7 @@ from mpe2 import simple_spread_v4
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from benchmarks.agilerl_maddpg import (
+    GAMMA,
     LEARNING_RATE,
     RETURN_WINDOW,
     SPREAD_BATCH,
@@ -37,7 +38,6 @@ from benchmarks.agilerl_maddpg import (
     SPREAD_STARTS,
     TAU,
     TRAIN_FREQ,
-    GAMMA,
     Actor,
     evaluate,
 )
@@ -61,7 +61,15 @@ def agilerl_missing() -> str | None:
 
 def run_agilerl(steps: int, seed: int, n_envs: int = 1, warmup: int = 0, **flags: Any) -> dict[str, Any]:
     """:func:`benchmarks.agilerl_maddpg.train` in AgileRL's interpreter; its JSON record."""
-    command = [str(AGILERL_PYTHON), "-m", "benchmarks.agilerl_maddpg", "--steps", str(steps), "--seed", str(seed)]
+    command = [
+        str(AGILERL_PYTHON),
+        "-m",
+        "benchmarks.agilerl_maddpg",
+        "--steps",
+        str(steps),
+        "--seed",
+        str(seed),
+    ]
     command += ["--n-envs", str(n_envs), "--warmup", str(warmup)]
     for flag, value in flags.items():
         if value is True:
@@ -74,7 +82,9 @@ def run_agilerl(steps: int, seed: int, n_envs: int = 1, warmup: int = 0, **flags
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def ours_model(n_envs: int, seed: int, learning_starts: int, subprocess_envs: bool = False) -> RecurrentMADDPG:
+def ours_model(
+    n_envs: int, seed: int, learning_starts: int, subprocess_envs: bool = False
+) -> RecurrentMADDPG:
     """RecurrentMADDPG at AgileRL's settings: sequences of one step make ``batch_size`` count transitions;
     with ``n_envs`` envs ``train_freq`` counts vector steps as AgileRL's ``learn_step // num_envs``."""
     return RecurrentMADDPG(
@@ -99,7 +109,12 @@ def ours_model(n_envs: int, seed: int, learning_starts: int, subprocess_envs: bo
 
 
 def run_ours(
-    steps: int, seed: int, n_envs: int = 1, warmup: int = 0, acting_only: bool = False, subprocess_envs: bool = False
+    steps: int,
+    seed: int,
+    n_envs: int = 1,
+    warmup: int = 0,
+    acting_only: bool = False,
+    subprocess_envs: bool = False,
 ) -> tuple[dict[str, Any], Actor]:
     """``warmup`` untimed then ``steps`` timed env steps of ``learn``; the record and a ``predict`` actor."""
     model = ours_model(n_envs, seed, 10**12 if acting_only else SPREAD_STARTS, subprocess_envs)
@@ -136,7 +151,11 @@ def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float
                 env.reset()
             env.step({agent: spaces[agent].sample() for agent in env.agents})
     elapsed = time.perf_counter() - start
-    return {"steps": steps // n_envs * n_envs, "seconds": elapsed, "steps_per_s": steps // n_envs * n_envs / elapsed}
+    return {
+        "steps": steps // n_envs * n_envs,
+        "seconds": elapsed,
+        "steps_per_s": steps // n_envs * n_envs / elapsed,
+    }
 
 
 def run_returns(steps: int, seeds: list[int], runners: list[str], eval_episodes: int, out: Path) -> None:
@@ -153,9 +172,17 @@ def run_returns(steps: int, seeds: list[int], runners: list[str], eval_episodes:
             else:
                 record, act = run_ours(steps, seed)
                 record["eval_return"] = evaluate(act, eval_episodes)
-            record |= {"runner": runner, "seed": seed, "wall_s": time.time() - start, "load_average_1min": os.getloadavg()[0]}
+            record |= {
+                "runner": runner,
+                "seed": seed,
+                "wall_s": time.time() - start,
+                "load_average_1min": os.getloadavg()[0],
+            }
             path.write_text(json.dumps(record, indent=2) + "\n")
-            print(f"{runner} seed {seed}: train {record['train_return']:.2f}, eval {record['eval_return']:.2f}", flush=True)
+            print(
+                f"{runner} seed {seed}: train {record['train_return']:.2f}, eval {record['eval_return']:.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ def instrument(model: Any, timer: LayerTimer) -> list[str]:
             name,
             timer.wrap("SB3 callbacks", getattr(sb3_callbacks.BaseCallback, name)),
         )
-    return sorted(set(wrapped)) + ["SB3 callbacks"]
+    return [*sorted(set(wrapped)), "SB3 callbacks"]
 
 
 def spread_model(learning_starts: int, seed: int = 0) -> Any:

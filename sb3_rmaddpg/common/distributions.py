@@ -62,6 +62,8 @@ class CategoricalCodec(ActionCodec):
         self.shape = space.shape
         self.temperature = temperature
         self.logits_dim = self.critic_dim = sum(self.nvec)
+        self._splits = np.cumsum(self.nvec)[:-1]
+        self._eyes = [np.eye(n, dtype=np.float32) for n in self.nvec]
 
     def soft_sample(self, logits: th.Tensor) -> th.Tensor:
         parts = logits.split(self.nvec, dim=-1)
@@ -77,6 +79,19 @@ class CategoricalCodec(ActionCodec):
         else:
             encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
         return th.stack(choices, dim=-1), encoding
+
+    def act_numpy(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`act` on arrays, drawing from NumPy's global generator (seeded with the model), for the
+        NumPy acting path (:mod:`sb3_rmaddpg.rmaddpg.numpy_actors`)."""
+        if not deterministic:
+            logits = logits - np.log(np.random.standard_exponential(logits.shape)).astype(np.float32)
+        parts = np.split(logits, self._splits, axis=-1)
+        choices = [part.argmax(axis=-1) for part in parts]
+        if self.soft_encoding:
+            encoding = np.concatenate([_softmax(part / self.temperature) for part in parts], axis=-1)
+        else:
+            encoding = np.concatenate([eye[c] for c, eye in zip(choices, self._eyes)], axis=-1)
+        return np.stack(choices, axis=-1), encoding
 
     def to_env(self, env_action: np.ndarray) -> np.ndarray:
         action = env_action + self.start
@@ -103,9 +118,22 @@ class TanhCodec(ActionCodec):
             action = (action + self.noise_std * th.randn_like(action)).clamp(-1.0, 1.0)
         return action, action
 
+    def act_numpy(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`act` on arrays (see :meth:`CategoricalCodec.act_numpy`)."""
+        action = np.tanh(logits)
+        if not deterministic and self.noise_std > 0:
+            noise = np.random.standard_normal(action.shape).astype(np.float32)
+            action = np.clip(action + self.noise_std * noise, -1.0, 1.0)
+        return action, action
+
     def to_env(self, env_action: np.ndarray) -> np.ndarray:
         action = self.low + 0.5 * (env_action + 1.0) * (self.high - self.low)
         return action.reshape(*action.shape[:-1], *self.shape).astype(np.float32)
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max(axis=-1, keepdims=True))
+    return e / e.sum(axis=-1, keepdims=True)
 
 
 def make_codec(

@@ -25,6 +25,7 @@ from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_co
 from sb3_rmaddpg.common.networks import GroupNet
 from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
 from sb3_rmaddpg.common.vec_env import JointSpaces
+from sb3_rmaddpg.rmaddpg.numpy_actors import NumpyActors, as_arrays
 
 
 class RMADDPGPolicy(BasePolicy):
@@ -126,6 +127,7 @@ class RMADDPGPolicy(BasePolicy):
             own_action[agent, act_offsets[agent] : act_offsets[agent + 1]] = 1.0
         self.register_buffer("agent_perm", th.as_tensor(np.argsort(group_order)), persistent=False)
         self.register_buffer("action_perm", th.as_tensor(np.argsort(action_cols)), persistent=False)
+        self._action_perm_numpy = np.argsort(action_cols)
         self.register_buffer("own_action_mask", own_action, persistent=False)
         for gi, group in enumerate(groups):
             cols = np.stack([np.arange(obs_offsets[a], obs_offsets[a + 1]) for a in group])
@@ -316,9 +318,15 @@ class RMADDPGPolicy(BasePolicy):
     ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
         """One step for ``obs`` ``(n_envs, obs_dim)``.
 
+        On CPU it runs in NumPy (:mod:`~sb3_rmaddpg.rmaddpg.numpy_actors`: the same arithmetic at a
+        fraction of torch's per-op cost for one step); elsewhere, or with layers NumPy has no twin for,
+        in torch.
+
         :return: per-agent env actions, the critic encoding of the joint action ``(n_envs, action_dim)``
             and the actors' next state.
         """
+        if obs.device.type == "cpu" and self._numpy_actors() is not None:
+            return self._act_numpy(obs.numpy(), state, deterministic)
         logits, state = self.actor_logits(obs.unsqueeze(1), state)
         env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
         encodings = []
@@ -329,6 +337,32 @@ class RMADDPGPolicy(BasePolicy):
             for member, agent in enumerate(self.groups[gi]):
                 env_actions[agent] = values[member]
         return env_actions, self._agent_order(encodings), state
+
+    def _numpy_actors(self) -> NumpyActors | None:
+        """The actors' NumPy twin, built on first use (None when some layer or codec has none)."""
+        if "_numpy_twin" not in self.__dict__:
+            supported = NumpyActors.supports(self.actors, self.codecs)
+            index = [getattr(self, f"obs_index_{gi}").cpu().numpy() for gi in range(len(self.groups))]
+            self._numpy_twin = NumpyActors(self.actors, index) if supported else None
+        return self._numpy_twin
+
+    def _act_numpy(
+        self, obs: np.ndarray, state: LSTMState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        """:meth:`act` through :class:`NumpyActors`."""
+        logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state), self.groups)  # type: ignore[union-attr]
+        env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
+        encodings = []
+        for gi, (codec, lg) in enumerate(zip(self.codecs, logits)):
+            action, encoding = codec.act_numpy(lg, deterministic)
+            encodings.append(encoding)
+            values = codec.to_env(action)
+            for member, agent in enumerate(self.groups[gi]):
+                env_actions[agent] = values[member]
+        # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
+        flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for e in encodings], axis=1)
+        encoding = th.from_numpy(np.ascontiguousarray(flat[:, self._action_perm_numpy]))
+        return env_actions, encoding, (th.from_numpy(h), th.from_numpy(c))
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
         """Stateless prediction is not meaningful for recurrent actors; use the algorithm's ``predict``."""

@@ -1,0 +1,111 @@
+"""The actors' forward pass for one step, in NumPy on views of the torch weights: the acting hot path on CPU.
+
+Acting is one tiny forward per env step (3 agents, 64-64 nets, one env: a few thousand multiply-adds). torch
+spends ~20x longer dispatching its ~40 small ops (indexing, three batched matmuls, activations, the Gumbel
+sample, one-hot, concatenations, ``no_grad``) than NumPy takes for the same arithmetic, and issue 12's profile
+found it the largest part of the per-step overhead. So on CPU the rollout loop and ``predict`` act here.
+
+The arrays are views of the parameters' own storage (``Parameter.detach().numpy()`` shares memory), so an
+optimiser step, a soft update or ``load_state_dict`` writes into them and nothing is ever synchronised. The
+views are rebuilt when a parameter's storage moves (a deep copy, a parameter replaced). The arithmetic is
+:class:`~sb3_rmaddpg.common.networks.GroupNet`'s (ReLU/Tanh layers, the LSTM cell with torch's gate order
+``i, f, g, o``) and the codecs' ``act_numpy``; ``tests/test_predict.py`` checks both paths agree.
+"""
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch import nn
+
+from sb3_rmaddpg.common.distributions import CategoricalCodec, TanhCodec
+from sb3_rmaddpg.common.networks import GroupLinear, GroupLSTM, GroupNet
+from sb3_rmaddpg.common.type_aliases import LSTMState
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+#: Activations with a NumPy twin; a policy with another one acts in torch.
+ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: np.tanh, nn.Sigmoid: _sigmoid}
+
+
+class NumpyActors:
+    """Every group's actor as NumPy arrays, for :meth:`RMADDPGPolicy.act` on CPU.
+
+    :param actors: the policy's ``actors`` (one :class:`GroupNet` per group)
+    :param obs_index: per group, the flat observation columns of each member ``(members, obs_dim)``
+    """
+
+    def __init__(self, actors: nn.ModuleList, obs_index: list[np.ndarray]) -> None:
+        self.actors, self.obs_index = actors, obs_index
+        self.params = list(actors.parameters())
+        self._ptrs: tuple[int, ...] | None = None
+        self._layers: list[list[tuple[str, Any]]] = []
+
+    @staticmethod
+    def supports(actors: nn.ModuleList, codecs: list[Any]) -> bool:
+        """Whether every layer and codec has a NumPy twin (else the policy acts in torch)."""
+        layers_ok = all(
+            isinstance(m, (GroupNet, GroupLinear, GroupLSTM, nn.Sequential)) or type(m) in ACTIVATIONS
+            for actor in actors
+            for m in actor.modules()
+        )
+        return layers_ok and all(isinstance(codec, (CategoricalCodec, TanhCodec)) for codec in codecs)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Copies and pickles rebuild the views from their own parameters."""
+        return {**self.__dict__, "_ptrs": None, "_layers": []}
+
+    def _views(self) -> list[list[tuple[str, Any]]]:
+        ptrs = tuple(p.data_ptr() for p in self.params)
+        if ptrs != self._ptrs:
+            self._layers = [self._describe(actor) for actor in self.actors]
+            self._ptrs = ptrs
+        return self._layers
+
+    @staticmethod
+    def _describe(actor: GroupNet) -> list[tuple[str, Any]]:
+        def arrays(*tensors: th.Tensor) -> tuple[np.ndarray, ...]:
+            return tuple(t.detach().numpy() for t in tensors)
+
+        layers: list[tuple[str, Any]] = []
+        for module in [*actor.body, *([actor.lstm] if actor.lstm is not None else []), actor.head]:
+            if isinstance(module, GroupLinear):
+                layers.append(("linear", arrays(module.weight, module.bias)))
+            elif isinstance(module, GroupLSTM):
+                proj = module.input_proj
+                layers.append(("lstm", arrays(proj.weight, proj.bias, module.weight_hh)))
+            else:
+                layers.append(("activation", ACTIVATIONS[type(module)]))
+        return layers
+
+    def logits(
+        self, obs: np.ndarray, state: tuple[np.ndarray, np.ndarray], groups: list[list[int]]
+    ) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """``obs`` ``(n_envs, obs_dim)`` -> per group ``(members, n_envs, logits_dim)``, and the next state
+        ``(n_agents, n_envs, hidden)`` (given in agent order, returned in agent order)."""
+        h_all, c_all = state[0].copy(), state[1].copy()
+        out = []
+        for layers, cols, agents in zip(self._views(), self.obs_index, groups):
+            x = obs[:, cols].transpose(1, 0, 2)  # (members, n_envs, obs_dim)
+            for kind, params in layers:
+                if kind == "linear":
+                    x = x @ params[0] + params[1]
+                elif kind == "activation":
+                    x = params(x)
+                else:
+                    weight, bias, weight_hh = params
+                    h, c = h_all[agents], c_all[agents]
+                    i, f, g, o = np.split(x @ weight + bias + h @ weight_hh, 4, axis=-1)
+                    c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(g)
+                    x = _sigmoid(o) * np.tanh(c)
+                    h_all[agents], c_all[agents] = x, c
+            out.append(x)
+        return out, (h_all, c_all)
+
+
+def as_arrays(state: LSTMState) -> tuple[np.ndarray, np.ndarray]:
+    """A torch ``(h, c)`` on CPU as arrays, without a copy."""
+    return state[0].numpy(), state[1].numpy()
