@@ -7,8 +7,8 @@ mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one upd
   alternating rounds so that load drifts hit every runner alike. Each runner first steps ``--warmup`` steps
   untimed (filling its buffer past 1024 transitions), then ``--steps`` timed ones. AgileRL runs in its own
   virtual environment (``AGILERL_PYTHON``, default ``/tmp/agvenv/bin/python``;
-  :mod:`benchmarks.agilerl_maddpg`); without it its rows say ``skipped: AgileRL not installed``. Ours at 8 envs is measured with SB3's
-  ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
+  :mod:`benchmarks.agilerl_maddpg`); without it its rows say ``skipped: AgileRL not installed``. Ours at 8
+  envs is measured with SB3's ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
 * **Returns.** ``--returns``: 300k training steps per seed for ours and AgileRL, the mean per-agent return
   of the last 100 training episodes and of 20 evaluation episodes on fixed seeds. Each (runner, seed)
   is written to ``results/spread_returns/<runner>_seed<seed>.json`` when it ends and skipped when present, so

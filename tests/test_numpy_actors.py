@@ -1,4 +1,4 @@
-"""The NumPy acting path (``policy.act`` on CPU) computes what the torch actors do, and follows their weights."""
+"""The NumPy acting path (``policy.act`` on CPU) does what the torch actors do, and follows their weights."""
 
 import copy
 
