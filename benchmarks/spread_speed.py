@@ -17,6 +17,7 @@ mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one upd
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -155,6 +156,68 @@ def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float
         "steps": steps // n_envs * n_envs,
         "seconds": elapsed,
         "steps_per_s": steps // n_envs * n_envs / elapsed,
+    }
+
+
+def _window(runner: str, n_envs: int, mode: str, steps: int, warmup: int, seed: int) -> dict[str, Any]:
+    acting = mode == "acting"
+    if runner == "raw_env":
+        return raw_env_speed(steps, n_envs, seed)
+    if runner == "agilerl":
+        return run_agilerl(steps, seed, n_envs, warmup, acting_only=acting)
+    return run_ours(steps, seed, n_envs, warmup, acting, subprocess_envs=runner == "ours_subproc")[0]
+
+
+def bench_speed(
+    steps: dict[int, int],
+    warmup: int,
+    rounds: int,
+    seed: int = 0,
+    modes: tuple[str, ...] = ("acting", "updates"),
+) -> dict[str, Any]:
+    """Env steps per second of every runner, mode and number of envs (``steps[n_envs]`` timed steps each), in
+    ``rounds`` rounds whose order rotates; medians, and per-round ratios' medians."""
+    missing = agilerl_missing()
+    configs = []
+    for n_envs in steps:
+        runners = ["ours", "agilerl"] + (["ours_subproc"] if n_envs > 1 else [])
+        configs += [("raw_env", n_envs, "random")]
+        configs += [(runner, n_envs, mode) for mode in modes for runner in runners]
+    if missing:
+        print(missing)
+        configs = [c for c in configs if c[0] != "agilerl"]
+    runs: dict[str, list[dict[str, Any]]] = {f"{r}/{n}/{m}": [] for r, n, m in configs}
+    for i in range(rounds):
+        for runner, n_envs, mode in configs[i % len(configs) :] + configs[: i % len(configs)]:
+            record = _window(runner, n_envs, mode, steps[n_envs], warmup, seed + i)
+            record["load_average_1min"] = os.getloadavg()[0]
+            runs[f"{runner}/{n_envs}/{mode}"].append(record)
+            print(
+                f"round {i} {runner:12s} n_envs={n_envs} {mode:8s}: {record['steps_per_s']:7.1f} steps/s",
+                flush=True,
+            )
+    summary: dict[str, Any] = {}
+    for key, records in runs.items():
+        summary[key] = {"steps_per_s": statistics.median(r["steps_per_s"] for r in records)}
+    for n_envs in steps:
+        raw = [r["steps_per_s"] for r in runs[f"raw_env/{n_envs}/random"]]
+        for mode in modes:
+            candidates = [r for r in ("ours", "ours_subproc") if f"{r}/{n_envs}/{mode}" in runs]
+            best = max(candidates, key=lambda r: summary[f"{r}/{n_envs}/{mode}"]["steps_per_s"])
+            ours = [r["steps_per_s"] for r in runs[f"{best}/{n_envs}/{mode}"]]
+            entry = {"ours": best, "fraction_of_raw_env": statistics.median(o / w for o, w in zip(ours, raw))}
+            if not missing:
+                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/{mode}"]]
+                entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
+                entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
+            summary[f"{n_envs}/{mode}"] = entry
+    return {
+        "steps": steps,
+        "warmup": warmup,
+        "rounds": rounds,
+        "agilerl": missing or "run",
+        "runs": runs,
+        "summary": summary,
     }
 
 

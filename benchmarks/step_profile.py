@@ -15,9 +15,15 @@ commit before issue 12 to show the step before and after).
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections import defaultdict
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import stable_baselines3.common.callbacks as sb3_callbacks
@@ -45,6 +51,7 @@ LAYERS = [
     ("progress bookkeeping", "", "_on_step"),
     ("update (train)", "", "train"),
 ]
+ENV_LABEL = LAYERS[0][0]
 #: SB3's callback entry points, timed on the class since ``learn`` builds the callback itself.
 CALLBACK_METHODS = ("on_step", "update_locals")
 SPREAD_ENV = {
@@ -157,6 +164,84 @@ def profile(steps: int, updates: bool, threads: int = 1) -> dict[str, Any]:
     us = {label: 1e6 * timer.seconds[label] / steps for label in layers}
     us["rollout loop (the rest)"] = 1e6 * total / steps - sum(us.values())
     return {"steps": steps, "updates": updates, "us_per_step": us, "total_us_per_step": 1e6 * total / steps}
+
+
+def profile_tree(tree: Path, steps: int, updates: bool) -> dict[str, Any]:
+    """:func:`profile` in a subprocess that imports sb3_rmaddpg from ``tree`` (its working directory and
+    ``PYTHONPATH``); this file is loaded by path, so nothing of this tree shadows ``tree``."""
+    code = (
+        "import importlib.util, json, sb3_rmaddpg; "
+        f"spec = importlib.util.spec_from_file_location('step_profile', {__file__!r}); "
+        "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module); "
+        f"print(json.dumps({{'sb3_rmaddpg': sb3_rmaddpg.__file__, **module.profile({steps}, {updates})}}))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tree, env=env, check=True, capture_output=True, text=True
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if not result["sb3_rmaddpg"].startswith(str(tree)):
+        raise RuntimeError(f"the profile of {tree} imported {result['sb3_rmaddpg']}")
+    return result
+
+
+def before_after(previous: str, steps: int, rounds: int, root: Path) -> dict[str, Any]:
+    """The step profile (acting only) of commit ``previous`` and of ``root``'s tree, alternating ``rounds``
+    times; per layer the median microseconds per step."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(
+            ["git", "-C", str(root), "archive", previous], check=True, capture_output=True
+        )
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        trees = {"before": Path(tmp), "after": root}
+        runs: dict[str, list[dict[str, Any]]] = {"before": [], "after": []}
+        for i in range(rounds):
+            for name in ("before", "after") if i % 2 == 0 else ("after", "before"):
+                runs[name].append(profile_tree(trees[name], steps, updates=False))
+                print(
+                    f"step profile round {i} {name:6s}: {runs[name][-1]['total_us_per_step']:.0f} us/step",
+                    flush=True,
+                )
+    result: dict[str, Any] = {"previous_commit": previous, "steps": steps, "rounds": rounds}
+    for name, records in runs.items():
+        labels = sorted({label for record in records for label in record["us_per_step"]})
+        env = [r["us_per_step"][ENV_LABEL] for r in records]
+
+        def median(value: Callable[[dict[str, Any], float], float], records=records, env=env) -> float:
+            return statistics.median(value(r, e) for r, e in zip(records, env))
+
+        result[name] = {
+            "us_per_step": {
+                label: median(lambda r, e, k=label: r["us_per_step"].get(k, 0.0)) for label in labels
+            },
+            # load scales every layer alike: a layer in env steps of the same run compares across runs
+            "env_steps": {
+                label: median(lambda r, e, k=label: r["us_per_step"].get(k, 0.0) / e) for label in labels
+            },
+            "total_us_per_step": median(lambda r, e: r["total_us_per_step"]),
+            "total_env_steps": median(lambda r, e: r["total_us_per_step"] / e),
+        }
+    return result
+
+
+def format_profile(result: dict[str, Any]) -> str:
+    """The before/after table, largest layers first: microseconds, and the same as a fraction of the env's own
+    step in that run (steadier under load)."""
+    b, a = result["before"], result["after"]
+    lines = [
+        f"{'layer (median per env step)':36s} {'before us':>10s} {'after us':>10s} {'b/env':>7s} {'a/env':>7s}"
+    ]
+    for label in sorted(
+        set(b["us_per_step"]) | set(a["us_per_step"]), key=lambda k: -b["env_steps"].get(k, 0.0)
+    ):
+        us = [run["us_per_step"].get(label, 0.0) for run in (b, a)]
+        env = [run["env_steps"].get(label, 0.0) for run in (b, a)]
+        lines.append(f"{label:36s} {us[0]:10.1f} {us[1]:10.1f} {env[0]:6.2f}x {env[1]:6.2f}x")
+    lines.append(
+        f"{'total':36s} {b['total_us_per_step']:10.1f} {a['total_us_per_step']:10.1f} "
+        f"{b['total_env_steps']:6.2f}x {a['total_env_steps']:6.2f}x"
+    )
+    return "\n".join(lines)
 
 
 def main() -> None:

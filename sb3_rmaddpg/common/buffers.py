@@ -195,13 +195,14 @@ class RecurrentSequenceBuffer:
                     storage[p] = np.stack([s.cpu().numpy() for s in state]).transpose(2, 0, 1, 3)
         self._episode_length = np.where(episode_start, 1, self._episode_length + 1)
         self.max_episode_length = max(self.max_episode_length, int(self._episode_length.max()))
-        validation.require(
-            self.sequence_length is not None or self.max_episode_length <= self.buffer_size,
-            "buffer_size",
-            self.buffer_size * self.n_envs,
-            f"at least n_envs x the episode length ({self.n_envs} x {self.max_episode_length} steps so "
-            "far) to replay whole episodes (sequence_length=None); raise it or set a sequence_length",
-        )
+        if self.sequence_length is None and self.max_episode_length > self.buffer_size:  # message built once
+            validation.require(
+                False,
+                "buffer_size",
+                self.buffer_size * self.n_envs,
+                f"at least n_envs x the episode length ({self.n_envs} x {self.max_episode_length} steps so "
+                "far) to replay whole episodes (sequence_length=None); raise it or set a sequence_length",
+            )
         self.pos = (p + 1) % self.buffer_size
         self.full = self.full or self.pos == 0
 

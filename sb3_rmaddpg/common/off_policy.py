@@ -340,6 +340,8 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
         """Average each numeric ``info`` value over its episode (the paper's per-step measures), and keep
         its value at the episode's end as ``<key>_last`` (what a counter such as messages_sent means)."""
         keys = metric_keys(infos[0])
+        if not keys and not self._metric_sums:  # the env reports no metrics (most steps of most envs)
+            return
         if set(keys) != set(self._metric_sums) or len(self._metric_steps) != len(infos):
             self._metric_sums = {key: np.zeros(len(infos)) for key in keys}
             self._metric_steps = np.zeros(len(infos))

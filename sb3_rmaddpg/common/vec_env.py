@@ -258,11 +258,12 @@ class ParallelEnvToGym(gym.Env):
         self.observation_space = spaces.Dict({agent: env.observation_space(agent) for agent in self.agents})
         self.action_space = spaces.Dict({agent: env.action_space(agent) for agent in self.agents})
         self.agents = list(self.observation_space.spaces)  # Dict may sort its keys: keep its order
+        self._agent_set = frozenset(self.agents)
         self.metadata = getattr(env, "metadata", {})
         self.render_mode = getattr(env, "render_mode", None)
 
     def _check_agents(self, present: dict[str, Any], when: str) -> None:
-        if set(present) != set(self.agents):
+        if present.keys() != self._agent_set:
             missing, extra = set(self.agents) - set(present), set(present) - set(self.agents)
             raise RuntimeError(
                 f"Agents changed during an episode ({when}): missing {sorted(missing)}, unexpected "
@@ -290,7 +291,7 @@ class ParallelEnvToGym(gym.Env):
             raise TypeError(
                 f"action must be a dict keyed by agent {self.agents}; got {type(action).__name__}"
             )
-        if set(action) != set(self.agents):
+        if action.keys() != self._agent_set:
             unknown = sorted(set(action) - set(self.agents), key=str)
             missing = sorted(set(self.agents) - set(action))
             raise ValueError(
@@ -299,23 +300,22 @@ class ParallelEnvToGym(gym.Env):
             )
         obs, rewards, terminations, truncations, infos = self.env.step(action)
         self._check_agents(obs, "in step")
-        done = {agent: terminations[agent] or truncations[agent] for agent in self.agents}
-        if any(done.values()) and not all(done.values()):
-            finished = sorted(agent for agent, value in done.items() if value)
+        done = [bool(terminations[agent] or truncations[agent]) for agent in self.agents]
+        if any(done) and not all(done):
+            finished = sorted(agent for agent, value in zip(self.agents, done) if value)
             raise RuntimeError(
                 f"Agents changed during an episode: {finished} ended while the others went on. "
                 "R-MADDPG needs every agent present from reset to the episode's end."
             )
         terminated = all(terminations[agent] for agent in self.agents)
-        truncated = all(done.values()) and not terminated
-        agent_rewards = np.array([rewards[agent] for agent in self.agents], dtype=np.float32)
-        info = self._merge_infos(infos)
-        info["agent_rewards"] = agent_rewards
+        agent_rewards = [float(rewards[agent]) for agent in self.agents]
+        info = self._merge_infos(infos) if any(infos.values()) else {}
+        info["agent_rewards"] = np.array(agent_rewards, dtype=np.float32)
         return (
             {agent: obs[agent] for agent in self.agents},
-            float(agent_rewards.mean()),
+            sum(agent_rewards) / len(agent_rewards),
             terminated,
-            truncated,
+            all(done) and not terminated,
             info,
         )
 
