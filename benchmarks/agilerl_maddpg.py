@@ -17,6 +17,7 @@ import json
 import random
 import time
 from collections.abc import Callable
+from importlib.metadata import version
 from typing import Any
 
 import numpy as np
@@ -165,6 +166,7 @@ def main() -> None:
     record, act = train(args.steps, args.seed, args.n_envs, args.warmup, args.acting_only)
     if args.eval_episodes:
         record["eval_return"] = evaluate(act, args.eval_episodes)
+    record |= {"agilerl_version": version("agilerl"), "mpe2_version": version("mpe2")}
     print(json.dumps(record))
 
 

@@ -161,6 +161,7 @@ def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float
 
 def _window(runner: str, n_envs: int, mode: str, steps: int, warmup: int, seed: int) -> dict[str, Any]:
     acting = mode == "acting"
+    warmup = min(warmup, 200) if acting else warmup  # acting only needs no stored steps to learn from
     if runner == "raw_env":
         return raw_env_speed(steps, n_envs, seed)
     if runner == "agilerl":
@@ -211,7 +212,9 @@ def bench_speed(
                 entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
                 entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
             summary[f"{n_envs}/{mode}"] = entry
+    versions = [r.get("agilerl_version") for r in runs.get("agilerl/1/updates", [])]
     return {
+        "agilerl_version": versions[0] if versions else None,
         "steps": steps,
         "warmup": warmup,
         "rounds": rounds,

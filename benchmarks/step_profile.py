@@ -229,7 +229,7 @@ def format_profile(result: dict[str, Any]) -> str:
     step in that run (steadier under load)."""
     b, a = result["before"], result["after"]
     lines = [
-        f"{'layer (median per env step)':36s} {'before us':>10s} {'after us':>10s} {'b/env':>7s} {'a/env':>7s}"
+        f"{'layer (median per env step)':36s} {'before us':>10s} {'after us':>10s} {'/env':>7s} {'/env':>7s}"
     ]
     for label in sorted(
         set(b["us_per_step"]) | set(a["us_per_step"]), key=lambda k: -b["env_steps"].get(k, 0.0)
