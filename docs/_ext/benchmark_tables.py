@@ -64,41 +64,112 @@ def env_speed_text(data: dict[str, Any]) -> str:
     )
 
 
+def _spread_rows(spread: dict[str, Any]) -> list[list[str]]:
+    summary, rows = spread["summary"], []
+    for n_envs in map(int, spread["steps"]):
+        raw = summary[f"raw_env/{n_envs}/random"]["steps_per_s"]
+        for mode in ("acting", "updates"):
+            entry = summary[f"{n_envs}/{mode}"]
+            ours = f"{entry['ours']}/{n_envs}/{mode}"
+            theirs = summary.get(f"agilerl/{n_envs}/{mode}", {}).get("steps_per_s")
+            rows.append(
+                [
+                    str(n_envs),
+                    "acting only" if mode == "acting" else "with updates",
+                    f"{raw:,.0f}",
+                    f"{summary[ours]['steps_per_s']:,.0f} (``{entry['ours']}``)",
+                    f"{theirs:,.0f}" if theirs else spread["agilerl"],
+                    f"{entry['over_agilerl']:.2f}x" if "over_agilerl" in entry else "",
+                    f"{entry['fraction_of_raw_env']:.0%}",
+                ]
+            )
+    return rows
+
+
 def train_speed_text(data: dict[str, Any]) -> str:
-    """``benchmarks/train_speed.py``: env steps per second of training, and where the time goes."""
-    arrival = [
-        [
-            f"``{run['policy']}``",
-            str(run["n_envs"]),
-            f"{run['steps_per_s']:,.0f}",
-            *(f"{run[f'{part}_fraction']:.0%}" for part in ("env", "update", "other")),
-        ]
-        for run in data["arrival"]
-    ]
-    spread = data["simple_spread"]
-    learners = [
-        [
-            f"``{name}``",
-            f"{summary['steps_per_s']:,.0f}",
-            f"{summary['train_return']:.1f}",
-            f"{summary['eval_return']:.1f}",
-        ]
-        for name, summary in spread["summary"].items()
-    ]
-    return "\n\n".join(
-        [
-            machine_line(data["machine"]),
-            f"The arrival task, batches of {data['settings']['arrival_batch_episodes']} episodes, one update "
-            "per 100 env steps (time shares of the whole run):",
-            list_table(["policy", "envs", "env steps/s", "env", "update", "other"], arrival),
-            f"mpe2 ``{data['settings']['spread_env']['id']}``, {spread['steps']:,} steps, "
-            f"seeds {spread['seeds']}; a random "
-            f"policy's evaluation return is {spread['random_eval_return']:.1f}:",
+    """``benchmarks/train_speed.py``: env steps per second of training, where the time goes, and returns."""
+    blocks = [machine_line(data["machine"])]
+    if "simple_spread" in data:
+        spread = data["simple_spread"]
+        blocks += [
+            "mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one update per 100 "
+            f"env steps), medians of {spread['rounds']} alternating rounds (load average "
+            f"{spread['load_average_1min'][0]:.1f} to {spread['load_average_1min'][1]:.1f}); ratios are "
+            f"medians of per-round ratios; AgileRL {spread.get('agilerl_version') or spread['agilerl']}:",
             list_table(
-                ["learner", "env steps/s", "training return (last episodes)", "evaluation return"], learners
+                ["envs", "mode", "raw env", "ours", "AgileRL", "ours / AgileRL", "ours / raw env"],
+                _spread_rows(spread),
             ),
         ]
-    )
+    returns = data.get("returns", {}).get("summary")
+    if returns:
+        rows = [
+            [f"``{runner}``", str(r["seeds"]), f"{r['train_return']:.2f}", f"{r['eval_return']:.2f}"]
+            for runner, r in returns.items()
+        ]
+        blocks += [
+            "Returns after 300k steps (per-agent mean; medians over seeds):",
+            list_table(["learner", "seeds", "training return (last 100)", "evaluation return (20)"], rows),
+        ]
+    if "step_profile" in data:
+        profile = data["step_profile"]
+        before, after = profile["before"], profile["after"]
+        rows = [
+            [
+                label,
+                f"{before['us_per_step'].get(label, 0.0):.0f}",
+                f"{after['us_per_step'].get(label, 0.0):.0f}",
+                f"{before['env_steps'].get(label, 0.0):.2f}",
+                f"{after['env_steps'].get(label, 0.0):.2f}",
+            ]
+            for label in sorted(before["us_per_step"], key=lambda k: -before["env_steps"].get(k, 0.0))
+        ]
+        rows.append(
+            [
+                "**total**",
+                f"{before['total_us_per_step']:.0f}",
+                f"{after['total_us_per_step']:.0f}",
+                f"{before['total_env_steps']:.2f}",
+                f"{after['total_env_steps']:.2f}",
+            ]
+        )
+        blocks += [
+            f"One acting step, before (``{profile['previous_commit']}``) and after, medians of "
+            f"{profile['rounds']} alternating rounds of {profile['steps']:,} steps; the last two columns are "
+            "each layer's time over the env's own step in the same run, steadier than microseconds on a "
+            "loaded machine:",
+            list_table(["layer", "before (us)", "after (us)", "before / env", "after / env"], rows),
+        ]
+    if "arrival_acting" in data:
+        rows = [
+            [
+                f"``{r['policy']}``",
+                str(r["n_envs"]),
+                f"{r['steps_per_s']:,.0f}",
+                f"{r['fraction_of_raw_env']:.0%}",
+            ]
+            for r in data["arrival_acting"]
+        ]
+        blocks += [
+            "The batched arrival env, acting only (``random``: the env alone with random actions):",
+            list_table(["policy", "envs", "env steps/s", "of the raw env"], rows),
+        ]
+    if "arrival" in data:
+        arrival = [
+            [
+                f"``{run['policy']}``",
+                str(run["n_envs"]),
+                f"{run['steps_per_s']:,.0f}",
+                *(f"{run[f'{part}_fraction']:.0%}" for part in ("env", "update", "other")),
+            ]
+            for run in data["arrival"]
+        ]
+        blocks += [
+            f"The arrival task, batches of {data['settings']['arrival_batch_episodes']} episodes, one update "
+            "per 100 env steps (time shares of the whole run; the last run of this part, before issue 12):",
+            list_table(["policy", "envs", "env steps/s", "env", "update", "other"], arrival),
+        ]
+    return "\n\n".join(blocks)
 
 
 def threads_text(data: dict[str, Any]) -> str:
