@@ -175,13 +175,14 @@ def bench_speed(
     rounds: int,
     seed: int = 0,
     modes: tuple[str, ...] = ("acting", "updates"),
+    subprocess_envs: bool = True,
 ) -> dict[str, Any]:
     """Env steps per second of every runner, mode and number of envs (``steps[n_envs]`` timed steps each), in
     ``rounds`` rounds whose order rotates; medians, and per-round ratios' medians."""
     missing = agilerl_missing()
     configs = []
     for n_envs in steps:
-        runners = ["ours", "agilerl"] + (["ours_subproc"] if n_envs > 1 else [])
+        runners = ["ours", "agilerl"] + (["ours_subproc"] if n_envs > 1 and subprocess_envs else [])
         configs += [("raw_env", n_envs, "random")]
         configs += [(runner, n_envs, mode) for mode in modes for runner in runners]
     if missing:

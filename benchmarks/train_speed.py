@@ -291,6 +291,12 @@ def main() -> None:
         type=int,
         help="timed simple_spread steps per window at 1 env (default 5000; 8 envs: 2x)",
     )
+    parser.add_argument(
+        "--no-subprocess", action="store_true", help="at 8 envs, skip ours with SubprocVecEnv"
+    )
+    parser.add_argument(
+        "--profile-steps", type=int, help="steps per step-profile round (default 5000, quick 1000)"
+    )
     parser.add_argument("--rounds", type=int, help="simple_spread and profile rounds (default 3, quick 1)")
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads (default 1: steadier on shared CPUs)"
@@ -308,7 +314,8 @@ def main() -> None:
         "arrival_acting_envs": [16, 1024],
         "arrival_acting_vector_steps": 20 if quick else 200,
         "spread_steps": {1: spread_steps, 8: 2 * spread_steps},
-        "spread_warmup": 200 if quick else 2000,
+        "spread_warmup": 200 if quick else 1100,
+        "spread_subprocess": not args.no_subprocess,
         "rounds": args.rounds or (1 if quick else 3),
         "spread_env": {"id": "simple_spread_v4", **SPREAD_ENV},
     }
@@ -331,11 +338,14 @@ def main() -> None:
             settings["arrival_acting_envs"], settings["arrival_acting_vector_steps"], settings["rounds"]
         ),
         "simple_spread": lambda: bench_speed(
-            settings["spread_steps"], settings["spread_warmup"], settings["rounds"]
+            settings["spread_steps"],
+            settings["spread_warmup"],
+            settings["rounds"],
+            subprocess_envs=settings["spread_subprocess"],
         ),
         "returns": lambda: collect_returns(RETURNS_DIR),
         "step_profile": lambda: before_after(
-            BEFORE_ISSUE_12, 1000 if quick else 5000, settings["rounds"], ROOT
+            BEFORE_ISSUE_12, args.profile_steps or (1000 if quick else 5000), settings["rounds"], ROOT
         ),
         "update": lambda: bench_update(
             PREVIOUS, [16] if quick else [64, 256], 2 if quick else 5, 1 if quick else 3, args.threads
