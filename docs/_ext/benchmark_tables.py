@@ -89,7 +89,7 @@ def _spread_rows(spread: dict[str, Any]) -> list[list[str]]:
 def train_speed_text(data: dict[str, Any]) -> str:
     """``benchmarks/train_speed.py``: env steps per second of training, where the time goes, and returns."""
     blocks = [machine_line(data["machine"])]
-    if "simple_spread" in data:
+    if "raw_env/1/random" in data.get("simple_spread", {}).get("summary", {}):  # (older runs: no such table)
         spread = data["simple_spread"]
         blocks += [
             "mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one update per 100 "
