@@ -15,10 +15,7 @@ commit before issue 12 to show the step before and after).
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -167,32 +164,20 @@ def profile(steps: int, updates: bool, threads: int = 1) -> dict[str, Any]:
 
 
 def profile_tree(tree: Path, steps: int, updates: bool) -> dict[str, Any]:
-    """:func:`profile` in a subprocess that imports sb3_rmaddpg from ``tree`` (its working directory and
-    ``PYTHONPATH``); this file is loaded by path, so nothing of this tree shadows ``tree``."""
-    code = (
-        "import importlib.util, json, sb3_rmaddpg; "
-        f"spec = importlib.util.spec_from_file_location('step_profile', {__file__!r}); "
-        "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module); "
-        f"print(json.dumps({{'sb3_rmaddpg': sb3_rmaddpg.__file__, **module.profile({steps}, {updates})}}))"
-    )
-    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=tree, env=env, check=True, capture_output=True, text=True
-    )
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    if not result["sb3_rmaddpg"].startswith(str(tree)):
-        raise RuntimeError(f"the profile of {tree} imported {result['sb3_rmaddpg']}")
-    return result
+    """:func:`profile` in a subprocess that imports sb3_rmaddpg from ``tree``, one thread."""
+    # Imported here: this file also runs inside old trees, whose update_speed may predate call_in_tree.
+    from benchmarks.update_speed import call_in_tree
+
+    return call_in_tree(tree, __file__, f"profile({steps}, {updates})", 1)
 
 
 def before_after(previous: str, steps: int, rounds: int, root: Path) -> dict[str, Any]:
     """The step profile (acting only) of commit ``previous`` and of ``root``'s tree, alternating ``rounds``
     times; per layer the median microseconds per step."""
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(
-            ["git", "-C", str(root), "archive", previous], check=True, capture_output=True
-        )
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        from benchmarks.update_speed import export_tree  # as in profile_tree
+
+        export_tree(root, previous, Path(tmp))
         trees = {"before": Path(tmp), "after": root}
         runs: dict[str, list[dict[str, Any]]] = {"before": [], "after": []}
         for i in range(rounds):

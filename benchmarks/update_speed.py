@@ -72,15 +72,18 @@ def worker(batch_sizes: list[int], updates: int, threads: int) -> dict[str, floa
     return result
 
 
-def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -> dict[str, Any]:
-    """:func:`worker` in a subprocess that imports sb3_rmaddpg from ``tree`` (its working directory and
-    ``PYTHONPATH``); this file is loaded by path, so nothing of this tree shadows ``tree``."""
+def call_in_tree(tree: Path, module_file: str, call: str, threads: int) -> dict[str, Any]:
+    """``call`` (e.g. ``"worker([64], 3, 1)"``) of the benchmark module at ``module_file``, in a subprocess
+    that imports sb3_rmaddpg from ``tree`` (its working directory and ``PYTHONPATH``) with ``threads`` OpenMP
+    threads; the module is loaded by path, so nothing of this tree shadows ``tree``. Its JSON result.
+
+    :raises RuntimeError: if the subprocess imported sb3_rmaddpg from anywhere else
+    """
     code = (
         "import importlib.util, json, sb3_rmaddpg; "
-        f"spec = importlib.util.spec_from_file_location('update_speed', {__file__!r}); "
+        f"spec = importlib.util.spec_from_file_location({Path(module_file).stem!r}, {module_file!r}); "
         "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module); "
-        f"print(json.dumps({{'sb3_rmaddpg': sb3_rmaddpg.__file__, "
-        f"**module.worker({batch_sizes!r}, {updates}, {threads})}}))"
+        f"print(json.dumps({{'sb3_rmaddpg': sb3_rmaddpg.__file__, **module.{call}}}))"
     )
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": str(threads)}
     out = subprocess.run(
@@ -90,6 +93,22 @@ def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -
     if not result["sb3_rmaddpg"].startswith(str(tree)):
         raise RuntimeError(f"the worker for {tree} imported {result['sb3_rmaddpg']}")
     return result
+
+
+def export_tree(repo: Path, commit: str, directory: Path) -> str:
+    """Write ``commit``'s files (``git archive``) into ``directory``; the commit's full hash."""
+    full = subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", commit], check=True, capture_output=True, text=True
+    ).stdout.strip()
+    archive = subprocess.run(["git", "-C", str(repo), "archive", full], check=True, capture_output=True)
+    directory.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["tar", "-x", "-C", str(directory)], input=archive.stdout, check=True)
+    return full
+
+
+def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -> dict[str, Any]:
+    """:func:`worker` run by :func:`call_in_tree`."""
+    return call_in_tree(tree, __file__, f"worker({batch_sizes!r}, {updates}, {threads})", threads)
 
 
 def bench_update(
@@ -105,15 +124,8 @@ def bench_update(
     with tempfile.TemporaryDirectory() as tmp:
         trees, commits = {}, {}
         for name in previous:
-            commits[name] = subprocess.run(
-                ["git", "-C", str(repo), "rev-parse", name], check=True, capture_output=True, text=True
-            ).stdout.strip()
-            archive = subprocess.run(
-                ["git", "-C", str(repo), "archive", name], check=True, capture_output=True
-            )
             trees[name] = Path(tmp) / name
-            trees[name].mkdir()
-            subprocess.run(["tar", "-x", "-C", str(trees[name])], input=archive.stdout, check=True)
+            commits[name] = export_tree(repo, name, trees[name])
         trees["current"] = ROOT
         names = list(trees)
         runs: dict[str, list[dict[str, float]]] = {name: [] for name in names}
