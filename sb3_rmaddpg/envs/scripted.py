@@ -26,13 +26,13 @@ def silent(physical: np.ndarray) -> np.ndarray:
     return np.stack([physical, np.zeros_like(physical)], axis=-1)
 
 
-class StraightToGoal:
-    """Every agent steps along its larger gap to the goal: needs neither memory nor messages.
+class ScriptedTeam:
+    """SB3's recurrent ``predict`` around a stateless rule: subclasses say which physical action each agent
+    takes (:meth:`physical`), and the team never speaks."""
 
-    Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
-    ``2 max(d_0, d_1)``, which no waiting lowers). Under the authors' reward the nearer agent should wait,
-    which this team does not.
-    """
+    def physical(self, observation: np.ndarray) -> np.ndarray:
+        """The physical action of every agent in ``observation`` (``(..., n_agents, obs_dim)``)."""
+        raise NotImplementedError
 
     def predict(
         self,
@@ -41,10 +41,22 @@ class StraightToGoal:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
-        return silent(toward_goal(np.asarray(observation))), None
+        return silent(self.physical(np.asarray(observation))), None
 
 
-class WaitForTeammate:
+class StraightToGoal(ScriptedTeam):
+    """Every agent steps along its larger gap to the goal: needs neither memory nor messages.
+
+    Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
+    ``2 max(d_0, d_1)``, which no waiting lowers). Under the authors' reward the nearer agent should wait,
+    which this team does not.
+    """
+
+    def physical(self, observation: np.ndarray) -> np.ndarray:
+        return toward_goal(observation)
+
+
+class WaitForTeammate(ScriptedTeam):
     """The authors' reward's myopic rule with full information: an agent steps toward the goal unless the
     step costs the team more than it saves. Needs ``observability="full"`` (teammates' positions).
 
@@ -55,14 +67,7 @@ class WaitForTeammate:
     count as level, so agents level with each other move together.
     """
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, None]:
-        observation = np.asarray(observation)
+    def physical(self, observation: np.ndarray) -> np.ndarray:
         teammates = observation[..., 4:-1].reshape(*observation.shape[:-1], -1, 2)
         if (teammates == NO_MESSAGE).all(axis=-1).any():
             raise ValueError("WaitForTeammate needs full observation: a teammate's position slot is empty")
@@ -71,5 +76,4 @@ class WaitForTeammate:
         others = np.linalg.norm(teammates - goal, axis=-1)
         margin = others - own[..., None]
         balance = (margin > STEP_SIZE / 2).sum(-1) - (margin < -STEP_SIZE / 2).sum(-1)
-        physical = np.where(own + STEP_SIZE / 2 > balance, toward_goal(observation), 0)
-        return silent(physical), None
+        return np.where(own + STEP_SIZE / 2 > balance, toward_goal(observation), 0)
