@@ -354,8 +354,16 @@ def main() -> None:
     for name in args.parts:
         load = os.getloadavg()[0]
         results[name] = parts[name]()
+        # Each part says its own threads, date and load: parts not rerun keep theirs in the JSON.
         if isinstance(results[name], dict):
-            results[name] |= {"date": machine_info()["date"], "load_average_1min": [load, os.getloadavg()[0]]}
+            results[name] |= {
+                "date": machine_info()["date"],
+                "load_average_1min": [load, os.getloadavg()[0]],
+                "torch_threads": args.threads,
+            }
+        else:
+            for row in results[name]:
+                row["torch_threads"] = args.threads
         if name == "step_profile":
             print(format_profile(results[name]))
         results["machine"]["load_average_1min_end"] = os.getloadavg()[0]

@@ -12,7 +12,17 @@ import torch as th
 
 from benchmarks.paper import training
 from benchmarks.paper.__main__ import main
-from benchmarks.paper.experiments import EXPERIMENTS, QUICK_SETTINGS, RunSpec, Settings, make_env, make_model
+from benchmarks.paper.experiments import (
+    DECISIVE_SETTINGS,
+    DEFAULT_SETTINGS,
+    EXPERIMENTS,
+    QUICK_SETTINGS,
+    RunSpec,
+    Settings,
+    make_env,
+    make_model,
+)
+from benchmarks.paper.plots import report_directory, write_report
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
@@ -172,3 +182,24 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
     ]
     for a, b in zip(models[0].policy.state_dict().values(), models[1].policy.state_dict().values()):
         assert th.equal(a, b)
+
+
+def test_a_report_under_other_settings_never_overwrites_the_roots(tmp_path):
+    """The decisive run trains under its own settings: its report goes to ``reports/<tag>/`` with its
+    experiment only, and the root's report (of the default settings) links to it instead."""
+    root = tmp_path / "original-reward"
+    (root / "results.md").parent.mkdir(parents=True)
+    (root / "results.md").write_text("the default settings' report")
+    out = report_directory(root, DECISIVE_SETTINGS, DEFAULT_SETTINGS)
+    assert out == root / "reports" / DECISIVE_SETTINGS.tag
+    assert (
+        report_directory(
+            root, Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original"}), DEFAULT_SETTINGS
+        )
+        == root
+    )
+    report = write_report(root, DECISIVE_SETTINGS, 1, ("decisive",), out).read_text()
+    assert (root / "results.md").read_text() == "the default settings' report"
+    assert "## decisive" in report and "## observability" not in report and "## authors-bug" not in report
+    home = write_report(root, Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original"}), 1).read_text()
+    assert f"[reports/{DECISIVE_SETTINGS.tag}/results.md](reports/{DECISIVE_SETTINGS.tag}/results.md)" in home

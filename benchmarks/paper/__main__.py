@@ -122,12 +122,13 @@ def main(argv: list[str] | None = None) -> None:
         runs.append(EXAMPLES_CONFIG.run(0))
     sweep(runs, settings, root, args.jobs, args.ray, args.gpus_per_run)
     # Plotting pulls in matplotlib, which the training workers never need.
-    from benchmarks.paper.plots import example_model, plot_examples, write_report
+    from benchmarks.paper.plots import example_model, plot_examples, report_directory, write_report
 
     if args.experiment in ("examples", "all"):
         plot_examples(example_model(root, settings), root / "examples.png")
     # The radial model's bounds on a coarse grid in a smoke run (seconds), a finer one otherwise.
-    print(f"wrote {write_report(root, settings, 1 if args.quick else 4, experiments)}")
+    out = report_directory(root, settings, QUICK_SETTINGS if args.quick else DEFAULT_SETTINGS)
+    print(f"wrote {write_report(root, settings, 1 if args.quick else 4, experiments, out)}")
 
 
 if __name__ == "__main__":

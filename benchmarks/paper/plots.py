@@ -6,6 +6,7 @@ the paper plots their negatives as rewards.
 """
 
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -264,17 +265,35 @@ def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+def report_directory(root: Path, settings: Settings, home: Settings) -> Path:
+    """Where the report of ``settings`` goes: ``root`` for the root's own settings (``home``, with the
+    root's reward), else ``root/reports/<tag>``, so that a sweep under other settings (the decisive run's)
+    never overwrites the figures and table of another."""
+    if settings.tag == Settings(**{**home.__dict__, "reward": settings.reward}).tag:
+        return root
+    return root / "reports" / settings.tag
+
+
 def write_report(
-    root: Path, settings: Settings, cells_per_step: int = 4, requested: tuple[str, ...] = ()
+    root: Path,
+    settings: Settings,
+    cells_per_step: int = 4,
+    requested: tuple[str, ...] = (),
+    out: Path | None = None,
 ) -> Path:
     """Draw the figure of every experiment with a finished run and write ``results.md`` for all of them
-    (so a partial sweep reports what it has, and rows not run yet say so); return its path."""
+    (so a partial sweep reports what it has, and rows not run yet say so) to ``out`` (default ``root``);
+    return its path. A report outside ``root`` is of other settings than the root's: it holds only the
+    experiments requested or trained under those settings."""
+    out = root if out is None else out
+    out.mkdir(parents=True, exist_ok=True)
     results = load_results(root, settings)
     sections = [
         "# R-MADDPG paper reproduction",
         "",
         "Written by `python -m benchmarks.paper`; runs under "
-        f"`raw/{settings.tag}/`. Measures are costs (lower is better): *team distance* is the per-step sum "
+        f"`{os.path.relpath(root / 'raw' / settings.tag, out)}/`. "
+        "Measures are costs (lower is better): *team distance* is the per-step sum "
         "of the agents' distances to the goal and *difference* the per-step |d_0 - d_1|, each averaged over "
         "an episode; the first three measure columns average the last 100 training episodes (the paper's "
         "measure, exploring policy), the *greedy* columns 100 fresh evaluation episodes of the argmax "
@@ -283,7 +302,7 @@ def write_report(
         "",
         *(
             ["What these numbers do and do not show: FINDINGS.md, beside this file.", ""]
-            if (root / "FINDINGS.md").is_file()
+            if (out / "FINDINGS.md").is_file()
             else []
         ),
         "## Settings",
@@ -298,31 +317,39 @@ def write_report(
             "",
         ]
     for experiment, configs in EXPERIMENTS.items():
-        sections += [f"## {experiment}", ""]
         own = EXPERIMENT_SETTINGS.get(experiment)
-        if own is not None and own.tag != settings.tag and experiment not in requested:
+        ours = own is not None and own.tag == settings.tag
+        if out != root and not ours and experiment not in requested:
+            continue
+        sections += [f"## {experiment}", ""]
+        if own is not None and not ours and experiment not in requested:
             # Its configurations are also other experiments'; under these settings they are not its runs.
-            sections += [f"Trained under its own settings: `python -m benchmarks.paper {experiment}`.", ""]
+            link = (root / "reports" / own.tag / "results.md").relative_to(root)
+            sections += [
+                f"Trained under its own settings: `python -m benchmarks.paper {experiment}`; "
+                f"its report is [{link}]({link}).",
+                "",
+            ]
             continue
         curves = load_curves(root, settings, configs)
         if not len(curves):
             sections += ["No run finished under these settings.", ""]
             continue
         if experiment in UNIT_EXPERIMENTS:
-            plot_units(experiment, curves, root / f"{experiment}.png")
+            plot_units(experiment, curves, out / f"{experiment}.png")
         else:
-            plot_experiment(experiment, curves, results, root / f"{experiment}.png")
+            plot_experiment(experiment, curves, results, out / f"{experiment}.png")
         sections += [f"![{experiment}]({experiment}.png)", ""]
         ours = results[results["config_key"].isin([c.key for c in configs])]
         if "result_format" in ours and (ours["result_format"] == 2).any():
             sections += [return_table(configs, results, root, settings, cells_per_step), ""]
         else:
             sections += [results_table(experiment, results), ""]
-    if (root / "examples.png").is_file():
+    if out == root and (root / "examples.png").is_file():
         sections += ["## examples", "", "![examples](examples.png)", ""]
         if (root / "examples.gif").is_file():
             sections += ["The same episodes as an animation:", "", "![examples animation](examples.gif)", ""]
-    path = root / "results.md"
+    path = out / "results.md"
     path.write_text("\n".join(sections))
     return path
 
