@@ -82,7 +82,7 @@ class RecurrentSequenceBuffer:
         self.terminated = np.zeros(shape, dtype=bool)
         self.episode_end = np.zeros(shape, dtype=bool)
         self.episode_start = np.zeros(shape, dtype=bool)
-        store = sequence_length is not None and hidden_state == "stored"
+        store = self.keeps_states(sequence_length, hidden_state)
         self.actor_state_size = actor_state_size
         self.critic_state_size = critic_state_size
         # (h, c) side by side per agent; zero-width when nothing needs storing
@@ -108,6 +108,12 @@ class RecurrentSequenceBuffer:
             "0 without a sequence_length: whole episodes start from their true (zero) state, so a burn-in "
             "would only drop each episode's first steps from the loss",
         )
+
+    @staticmethod
+    def keeps_states(sequence_length: int | None, hidden_state: HiddenStateMode) -> bool:
+        """Whether steps are stored with the networks' recurrent states: whole episodes always start from
+        zeros, and ``hidden_state="zero"`` sequences too, so only stored-state sequences need them."""
+        return sequence_length is not None and hidden_state == "stored"
 
     @property
     def stores_states(self) -> bool:

@@ -4,14 +4,15 @@ It subclasses SB3's ``OffPolicyAlgorithm`` (not only ``BaseAlgorithm``) so that 
 ``train_freq``/``gradient_steps``/``learning_starts``, callbacks, the logger, the progress bar and
 ``save``/``load`` are SB3's own code. What it adds is only what a team needs: envs adapted at the
 boundary (:mod:`sb3_rmaddpg.common.vec_env`), a rollout loop that carries and resets the actors' and
-critics' recurrent state per env, a sequence replay buffer, per-episode means of the env's numeric
-``info`` metrics, ``predict`` with ``state``/``episode_start`` as sb3-contrib's RecurrentPPO, saves that
-never leave a half-written file, and replay-buffer files that hold only the stored steps and are checked
-on load (:mod:`sb3_rmaddpg.common.save_util`). Subclasses implement ``train()`` only.
+critics' recurrent state per env, a sequence replay buffer and per-episode means of the env's numeric
+``info`` metrics. Subclasses implement ``train()`` only.
+
+What it asks of the policy is :class:`~sb3_rmaddpg.common.policies.MultiAgentRecurrentPolicy`'s contract;
+``predict`` with ``state``/``episode_start`` is the policy's (SB3's ``BaseAlgorithm.predict`` hands on to
+it, as sb3-contrib's RecurrentPPO). Saves that never leave a half-written file, clear load errors and
+replay-buffer files of the stored steps are :class:`~sb3_rmaddpg.common.save_util.SaveLoadMixin`'s.
 """
 
-import io
-import pathlib
 from collections import deque
 from typing import Any, ClassVar, TypeVar
 
@@ -22,7 +23,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import (
     GymEnv,
     MaybeCallback,
@@ -43,9 +43,9 @@ from sb3_rmaddpg.common.learn_plan import (
     resolve_torch_threads,
     torch_thread_count,
 )
-from sb3_rmaddpg.common.save_util import load_buffer, save_buffer
+from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
+from sb3_rmaddpg.common.save_util import SaveLoadMixin
 from sb3_rmaddpg.common.type_aliases import RNNStates
-from sb3_rmaddpg.common.utils import write_atomically
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
 
 #: attributes that live only within one run, never saved
@@ -56,7 +56,7 @@ SelfMultiAgentOffPolicyAlgorithm = TypeVar(
 )
 
 
-class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
+class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
     """Base class for centralised-critic multi-agent learners (MADDPG, R-MADDPG, ...).
 
     :param env: an env id, a Gymnasium env with joint spaces, a PettingZoo ``ParallelEnv``, a
@@ -73,8 +73,9 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
     """
 
     replay_buffer: RecurrentSequenceBuffer
+    policy: MultiAgentRecurrentPolicy
     #: What ``policy`` must derive from, when given as a class.
-    policy_base: ClassVar[type[BasePolicy]] = BasePolicy
+    policy_base: ClassVar[type[MultiAgentRecurrentPolicy]] = MultiAgentRecurrentPolicy
 
     def __init__(
         self,
@@ -208,6 +209,12 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
             )
         return validation.subclass("policy", policy, cls.policy_base, allowed)
 
+    @property
+    def _steps_critic(self) -> bool:
+        """Whether the rollout steps the critics too: only to store their states for the buffer."""
+        stored = RecurrentSequenceBuffer.keeps_states(self.sequence_length, self.hidden_state)
+        return stored and self.policy.critic_state_size > 0
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), *_PER_RUN_STATE]
 
@@ -296,7 +303,7 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
                     obs_tensor, states.actor, deterministic=False
                 )
                 critic_state = states.critic
-                if replay_buffer.critic_states.shape[-1]:  # stored critic states: step the critic too
+                if self._steps_critic:
                     _, critic_state = self.policy.q_values(
                         obs_tensor.unsqueeze(1), encoding.unsqueeze(1), states.critic
                     )
@@ -380,102 +387,3 @@ class MultiAgentOffPolicyAlgorithm(OffPolicyAlgorithm):
                 "env=new_env)"
             )
         super().set_env(venv, force_reset)
-
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[Any, tuple[np.ndarray, ...]]:
-        """Act for one env's observation or a VecEnv's batch, carrying the actors' recurrent state.
-
-        :param state: the actors' ``(h, c)``, each ``(n_agents, n_envs, hidden)``, as returned by
-            the previous call; ``None`` starts from zeros
-        :param episode_start: ``(n_envs,)`` flags; the state of flagged envs is reset first
-        :return: the actions (in the env's own format) and the next state
-        """
-        joint = self.policy.joint
-        obs, batched = joint.check_observation(observation)
-        validation.boolean("deterministic", deterministic)
-        n_envs, size = len(obs), self.policy.actor_state_size
-        if state is None:
-            actor_state = self.policy.initial_state(n_envs).actor
-        else:
-            pair = validation.state_pair("state", state, (joint.n_agents, n_envs, size))
-            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in pair)
-        if episode_start is not None:
-            flags = [episode_start] if np.ndim(episode_start) == 0 else episode_start
-            starts = validation.array("episode_start", flags, (n_envs,), "one flag per env", flags=True)
-            actor_state = self.policy.reset_state(actor_state, th.as_tensor(starts, device=self.device))
-        self.policy.set_training_mode(False)
-        obs_tensor = th.as_tensor(obs, device=self.device)
-        actions, _, actor_state = self.policy.act(obs_tensor, actor_state, deterministic)
-        env_actions = joint.to_env_actions(actions)
-        if not batched:
-            env_actions = joint.unbatch_actions(env_actions)
-        return env_actions, tuple(s.cpu().numpy() for s in actor_state)
-
-    def save(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        exclude: list[str] | None = None,
-        include: list[str] | None = None,
-    ) -> None:
-        """SB3's zip, written to a temporary file and renamed, so a crash never leaves half a save."""
-        if not isinstance(path, (str, pathlib.Path)):
-            super().save(path, exclude, include)
-            return
-        path = pathlib.Path(path)
-        if path.suffix == "":  # as SB3's open_path
-            path = path.with_suffix(".zip")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buffer = io.BytesIO()
-        super().save(buffer, exclude, include)
-        write_atomically(path, buffer.getvalue())
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfMultiAgentOffPolicyAlgorithm],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | Any | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfMultiAgentOffPolicyAlgorithm:
-        """SB3's ``load``, with errors that say which file could not be read and why."""
-        if isinstance(path, (str, pathlib.Path)):
-            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
-            if not any(p.is_file() for p in candidates):
-                raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
-        try:
-            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except (
-            ValueError,
-            KeyError,
-            EOFError,
-            RuntimeError,
-            AssertionError,
-            AttributeError,
-            TypeError,
-        ) as error:
-            raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
-
-    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """Save the replay buffer's stored steps (not its empty capacity), atomically, with a header that
-        :meth:`load_replay_buffer` checks (:mod:`~sb3_rmaddpg.common.save_util`); ``.pkl`` is added to a
-        path without a suffix, as in SB3."""
-        save_buffer(path, self)
-
-    def load_replay_buffer(
-        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
-    ) -> None:
-        """Load a buffer saved by :meth:`save_replay_buffer` into one of this model's capacity (the trajectory
-        in progress is kept; ``truncate_last_traj`` is SB3's, for HER only).
-
-        :raises ValueError: naming the file, if it is no buffer file of this package (a model zip, truncated,
-            damaged) or comes from a model with other spaces, agents, number of envs or stored states
-        """
-        self.replay_buffer = load_buffer(path, self)

@@ -1,4 +1,10 @@
-"""Replay-buffer files: only the stored steps, written atomically, with a header that loading checks.
+"""Model zips and replay-buffer files: written atomically, and read back with errors that say why not.
+
+:class:`SaveLoadMixin` gives the algorithm SB3's ``save``/``load`` with two changes: a save is written beside
+its target and renamed over it, and a file that cannot be loaded raises a ``ValueError`` naming it. Its
+``save_replay_buffer``/``load_replay_buffer`` write and read the buffer files below.
+
+Replay-buffer files hold only the stored steps, with a header that loading checks.
 
 SB3's ``save_replay_buffer`` pickles the whole preallocated buffer: the default 1,000,000 steps make every
 file 179 MB after a few episodes, a kill mid-save leaves a truncated pickle, and loading a wrong file fails
@@ -19,10 +25,12 @@ import json
 import pathlib
 import sys
 import zipfile
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO, TypeVar
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
 from sb3_rmaddpg.common.utils import write_atomically
@@ -47,6 +55,7 @@ MUST_MATCH = (
 )
 
 PathOrFile = str | pathlib.Path | io.BufferedIOBase
+SelfSaveLoad = TypeVar("SelfSaveLoad", bound="SaveLoadMixin")
 
 
 def describe_space(space: spaces.Space) -> str:
@@ -179,3 +188,72 @@ def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> Recu
         except (ValueError, zipfile.BadZipFile, KeyError, EOFError, OSError, TypeError) as error:
             raise ValueError(f"Cannot load a replay buffer from {name}: damaged file ({error!r})") from error
     return buffer
+
+
+class SaveLoadMixin:
+    """SB3's ``save``/``load`` for :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
+    (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``), and its replay-buffer files."""
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """SB3's zip, written to a temporary file and renamed, so a crash never leaves half a save."""
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save(path, exclude, include)
+            return
+        path = pathlib.Path(path)
+        if path.suffix == "":  # as SB3's open_path
+            path = path.with_suffix(".zip")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buffer = io.BytesIO()
+        super().save(buffer, exclude, include)
+        write_atomically(path, buffer.getvalue())
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfSaveLoad],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | Any | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfSaveLoad:
+        """SB3's ``load``, with errors that say which file could not be read and why."""
+        if isinstance(path, (str, pathlib.Path)):
+            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
+            if not any(p.is_file() for p in candidates):
+                raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
+        try:
+            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except (
+            ValueError,
+            KeyError,
+            EOFError,
+            RuntimeError,
+            AssertionError,
+            AttributeError,
+            TypeError,
+        ) as error:
+            raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Save the replay buffer's stored steps (not its empty capacity), atomically, with a header that
+        :meth:`load_replay_buffer` checks (:mod:`~sb3_rmaddpg.common.save_util`); ``.pkl`` is added to a
+        path without a suffix, as in SB3."""
+        save_buffer(path, self)  # type: ignore[arg-type]
+
+    def load_replay_buffer(
+        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
+    ) -> None:
+        """Load a buffer saved by :meth:`save_replay_buffer` into one of this model's capacity (the trajectory
+        in progress is kept; ``truncate_last_traj`` is SB3's, for HER only).
+
+        :raises ValueError: naming the file, if it is no buffer file of this package (a model zip, truncated,
+            damaged) or comes from a model with other spaces, agents, number of envs or stored states
+        """
+        self.replay_buffer = load_buffer(path, self)  # type: ignore[arg-type]

@@ -19,6 +19,7 @@ import torch as th
 from torch import nn
 
 from sb3_rmaddpg.common.distributions import CategoricalCodec, TanhCodec
+from sb3_rmaddpg.common.layout import AgentLayout
 from sb3_rmaddpg.common.networks import GroupLinear, GroupLSTM, GroupNet
 from sb3_rmaddpg.common.type_aliases import LSTMState
 
@@ -32,14 +33,16 @@ ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: np.tanh, n
 
 
 class NumpyActors:
-    """Every group's actor as NumPy arrays, for :meth:`RMADDPGPolicy.act` on CPU.
+    """Every group's actor as NumPy arrays, for :meth:`RMADDPGPolicy.act` on CPU (the step
+    :meth:`~sb3_rmaddpg.common.policies.MultiAgentRecurrentPolicy.act` promises, at NumPy's cost).
 
-    :param actors: the policy's ``actors`` (one :class:`GroupNet` per group)
-    :param obs_index: per group, the flat observation columns of each member ``(members, obs_dim)``
+    :param actors: the policy's ``actors`` (one :class:`GroupNet` per group of ``layout``)
+    :param layout: the policy's groups and where each agent's observation sits
     """
 
-    def __init__(self, actors: nn.ModuleList, obs_index: list[np.ndarray]) -> None:
-        self.actors, self.obs_index = actors, obs_index
+    def __init__(self, actors: nn.ModuleList, layout: AgentLayout) -> None:
+        self.actors, self.groups = actors, layout.groups
+        self.obs_index = [layout.obs_columns(g) for g in range(len(layout.groups))]
         self.params = list(actors.parameters())
         self._ptrs: tuple[int, ...] | None = None
         self._layers: list[list[tuple[str, Any]]] = []
@@ -82,13 +85,13 @@ class NumpyActors:
         return layers
 
     def logits(
-        self, obs: np.ndarray, state: tuple[np.ndarray, np.ndarray], groups: list[list[int]]
+        self, obs: np.ndarray, state: tuple[np.ndarray, np.ndarray]
     ) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """``obs`` ``(n_envs, obs_dim)`` -> per group ``(members, n_envs, logits_dim)``, and the next state
         ``(n_agents, n_envs, hidden)`` (given in agent order, returned in agent order)."""
         h_all, c_all = state[0].copy(), state[1].copy()
         out = []
-        for layers, cols, agents in zip(self._views(), self.obs_index, groups):
+        for layers, cols, agents in zip(self._views(), self.obs_index, self.groups):
             x = obs[:, cols].transpose(1, 0, 2)  # (members, n_envs, obs_dim)
             for kind, params in layers:
                 if kind == "linear":

@@ -8,6 +8,12 @@ number of agents. ``share_parameters=True`` gives each group one actor and all a
 The four architectures of the paper differ only by ``recurrent_actor`` and ``recurrent_critic``:
 ``MlpPolicy`` is MADDPG, ``LstmPolicy`` is R-MADDPG, and ``LstmPolicy`` with one flag off gives the
 recurrent-actor-only or recurrent-critic-only variants.
+
+What the algorithm's generic base relies on (states, acting, ``predict``) is the contract of
+:class:`~sb3_rmaddpg.common.policies.MultiAgentRecurrentPolicy`; this module adds only what is MADDPG's:
+actors, critics, their targets, soft actions and the critic steps of the update. Where each agent sits in
+the flat joint arrays is :class:`~sb3_rmaddpg.common.layout.AgentLayout`'s arithmetic; the policy holds it
+as a few non-persistent buffers, so saved models (whose ``state_dict`` never held them) load unchanged.
 """
 
 import copy
@@ -16,19 +22,18 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_codec
 from sb3_rmaddpg.common.networks import GroupNet
-from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
-from sb3_rmaddpg.common.vec_env import JointSpaces
+from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
+from sb3_rmaddpg.common.type_aliases import LSTMState
 from sb3_rmaddpg.rmaddpg.numpy_actors import NumpyActors, as_arrays
 
 
-class RMADDPGPolicy(BasePolicy):
+class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     """Actors, critics and their targets for every agent.
 
     :param observation_space: joint observation space (leading agent axis, or Dict keyed by agent)
@@ -65,13 +70,7 @@ class RMADDPGPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            optimizer_class=validation.subclass("optimizer_class", optimizer_class, th.optim.Optimizer),
-            optimizer_kwargs=validation.keywords("optimizer_kwargs", optimizer_kwargs),
-            normalize_images=False,
-        )
+        super().__init__(observation_space, action_space, optimizer_class, optimizer_kwargs)
         self.lstm_hidden_size = validation.integer("lstm_hidden_size", lstm_hidden_size, minimum=1)
         # SB3's off-policy dict form (pi=..., qf=...) would be read as its keys: actors and critics share one
         widths = validation.layer_widths(
@@ -87,74 +86,22 @@ class RMADDPGPolicy(BasePolicy):
         self.exploration_noise = validation.number("exploration_noise", exploration_noise, 0)
         self.stored_actions = validation.choice("stored_actions", stored_actions, ("one_hot", "soft"))
         self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
-        self.joint = JointSpaces(observation_space, action_space)
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
-        joint = self.joint
-        groups: list[list[int]] = []
-        for agent, (obs_space, act_space) in enumerate(zip(joint.observation_spaces, joint.action_spaces)):
-            for group in groups:
-                if (
-                    joint.observation_spaces[group[0]] == obs_space
-                    and joint.action_spaces[group[0]] == act_space
-                ):
-                    group.append(agent)
-                    break
-            else:
-                groups.append([agent])
-        self.groups = groups
+        """Codecs, index buffers, networks, targets and optimisers, each sized by :attr:`layout`."""
+        layout, spaces_of = self.layout, self.joint.action_spaces
         self.codecs: list[ActionCodec] = [
-            make_codec(
-                joint.action_spaces[g[0]],
-                self.gumbel_temperature,
-                self.exploration_noise,
-                self.stored_actions,
-            )
-            for g in groups
+            make_codec(spaces_of[g[0]], self.gumbel_temperature, self.exploration_noise, self.stored_actions)
+            for g in layout.groups
         ]
-        obs_offsets = np.cumsum([0, *joint.obs_dims])
-        act_dims_by_agent = np.zeros(joint.n_agents, dtype=np.int64)
-        for gi, group in enumerate(groups):
-            act_dims_by_agent[group] = self.codecs[gi].critic_dim
-        act_offsets = np.cumsum([0, *act_dims_by_agent])
-        self.obs_dim, self.action_dim = int(obs_offsets[-1]), int(act_offsets[-1])
-        group_order = [agent for group in groups for agent in group]
-        # Columns of each agent's critic action encoding, in group order, then back to agent order.
-        action_cols = np.concatenate([np.arange(act_offsets[a], act_offsets[a + 1]) for a in group_order])
-        own_action = th.zeros(joint.n_agents, self.action_dim)
-        for agent in range(joint.n_agents):
-            own_action[agent, act_offsets[agent] : act_offsets[agent + 1]] = 1.0
-        self.register_buffer("agent_perm", th.as_tensor(np.argsort(group_order)), persistent=False)
-        self.register_buffer("action_perm", th.as_tensor(np.argsort(action_cols)), persistent=False)
-        self._action_perm_numpy = np.argsort(action_cols)
-        self.register_buffer("own_action_mask", own_action, persistent=False)
-        for gi, group in enumerate(groups):
-            cols = np.stack([np.arange(obs_offsets[a], obs_offsets[a + 1]) for a in group])
-            self.register_buffer(f"obs_index_{gi}", th.as_tensor(cols), persistent=False)
-            self.register_buffer(f"agent_index_{gi}", th.as_tensor(group), persistent=False)
-
-        def net(members: int, in_dim: int, out_dim: int, recurrent: bool) -> GroupNet:
-            return GroupNet(
-                1 if self.share_parameters else members,
-                in_dim,
-                out_dim,
-                self.net_arch,
-                self.lstm_hidden_size,
-                recurrent,
-                self.activation_fn,
-            )
-
+        self._register_layout()
         self.actors = nn.ModuleList(
-            net(len(g), joint.obs_dims[g[0]], self.codecs[gi].logits_dim, self.recurrent_actor)
-            for gi, g in enumerate(groups)
+            self._group_net(len(g), layout.obs_dims[g[0]], codec.logits_dim, self.recurrent_actor)
+            for g, codec in zip(layout.groups, self.codecs)
         )
-        # A shared critic also sees which agent it values, so per-agent rewards are not averaged away.
-        agent_id_dim = joint.n_agents if self.share_parameters else 0
-        self.register_buffer("agent_ids", th.eye(joint.n_agents)[:, :agent_id_dim], persistent=False)
-        self.critic = net(
-            joint.n_agents, self.obs_dim + self.action_dim + agent_id_dim, 1, self.recurrent_critic
-        )
+        critic_in = layout.obs_dim + layout.action_dim + self.agent_ids.shape[1]
+        self.critic = self._group_net(layout.n_agents, critic_in, 1, self.recurrent_critic)
         self.actors_target = copy.deepcopy(self.actors)
         self.critic_target = copy.deepcopy(self.critic)
         self.actors_target.requires_grad_(False)
@@ -165,6 +112,52 @@ class RMADDPGPolicy(BasePolicy):
         self.critic_optimizer = self.optimizer_class(
             self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
+
+    def _register_layout(self) -> None:
+        """:attr:`layout`'s indices as (non-persistent) buffers, so they follow the policy's device.
+
+        Each group's slice of ``group_agents`` (its members) and of ``group_obs_columns`` (their observation
+        columns, member after member) is :attr:`_group_spans`' entry for it.
+        """
+        layout, n_agents = self.layout, self.layout.n_agents
+        columns = [layout.obs_columns(g) for g in range(len(layout.groups))]
+        member_ends = np.cumsum([0, *map(len, layout.groups)]).tolist()
+        column_ends = np.cumsum([0, *(c.size for c in columns)]).tolist()
+        self._group_spans = [
+            (slice(member_ends[g], member_ends[g + 1]), slice(column_ends[g], column_ends[g + 1]), c.shape)
+            for g, c in enumerate(columns)
+        ]
+        buffers = {
+            "group_agents": layout.group_order,
+            "group_obs_columns": np.concatenate([c.ravel() for c in columns]),
+            "agent_perm": layout.agent_perm,
+            "action_perm": layout.action_perm,
+            "own_action_mask": layout.own_action_mask,
+            # A shared critic also sees which agent it values, so per-agent rewards are not averaged away.
+            "agent_ids": np.eye(n_agents, dtype=np.float32)[:, : n_agents if self.share_parameters else 0],
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, th.as_tensor(value), persistent=False)
+
+    def _group_net(self, members: int, in_dim: int, out_dim: int, recurrent: bool) -> GroupNet:
+        """A stacked network for ``members`` agents (one member when parameters are shared)."""
+        return GroupNet(
+            1 if self.share_parameters else members,
+            in_dim,
+            out_dim,
+            self.net_arch,
+            self.lstm_hidden_size,
+            recurrent,
+            self.activation_fn,
+        )
+
+    def _group_inputs(self) -> list[tuple[th.Tensor, th.Tensor]]:
+        """Per group: its members' agent indices ``(members,)`` and their observation columns
+        ``(members, width)``."""
+        return [
+            (self.group_agents[agents], self.group_obs_columns[cols].view(shape))
+            for agents, cols, shape in self._group_spans
+        ]
 
     @property
     def actor_state_size(self) -> int:
@@ -196,23 +189,6 @@ class RMADDPGPolicy(BasePolicy):
         )
         return data
 
-    def initial_state(self, n_envs: int) -> RNNStates:
-        """Zero recurrent state for ``n_envs`` envs (zero-width for non-recurrent nets)."""
-
-        def zeros(size: int) -> LSTMState:
-            return (
-                th.zeros(self.joint.n_agents, n_envs, size, device=self.device),
-                th.zeros(self.joint.n_agents, n_envs, size, device=self.device),
-            )
-
-        return RNNStates(zeros(self.actor_state_size), zeros(self.critic_state_size))
-
-    @staticmethod
-    def reset_state(state: LSTMState, episode_start: th.Tensor) -> LSTMState:
-        """Zero the state of the envs whose episode starts now (``episode_start``: ``(n_envs,)``)."""
-        keep = (1.0 - episode_start.float()).view(1, -1, 1)
-        return state[0] * keep, state[1] * keep
-
     def actor_logits(
         self, obs: th.Tensor, state: LSTMState, target: bool = False
     ) -> tuple[list[th.Tensor], LSTMState]:
@@ -222,9 +198,8 @@ class RMADDPGPolicy(BasePolicy):
         """
         actors = self.actors_target if target else self.actors
         logits, hs, cs = [], [], []
-        for gi, actor in enumerate(actors):
-            agents = getattr(self, f"agent_index_{gi}")
-            x = obs[..., getattr(self, f"obs_index_{gi}")].permute(2, 0, 1, 3)
+        for actor, (agents, columns) in zip(actors, self._group_inputs()):
+            x = obs[..., columns].permute(2, 0, 1, 3)
             out, (h, c) = actor(x, (state[0][agents], state[1][agents]))
             logits.append(out)
             hs.append(h)
@@ -342,15 +317,14 @@ class RMADDPGPolicy(BasePolicy):
         """The actors' NumPy twin, built on first use (None when some layer or codec has none)."""
         if "_numpy_twin" not in self.__dict__:
             supported = NumpyActors.supports(self.actors, self.codecs)
-            index = [getattr(self, f"obs_index_{gi}").cpu().numpy() for gi in range(len(self.groups))]
-            self._numpy_twin = NumpyActors(self.actors, index) if supported else None
+            self._numpy_twin = NumpyActors(self.actors, self.layout) if supported else None
         return self._numpy_twin
 
     def _act_numpy(
         self, obs: np.ndarray, state: LSTMState, deterministic: bool
     ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
         """:meth:`act` through :class:`NumpyActors`."""
-        logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state), self.groups)  # type: ignore[union-attr]
+        logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
         env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
         encodings = []
         for gi, (codec, lg) in enumerate(zip(self.codecs, logits)):
@@ -361,12 +335,8 @@ class RMADDPGPolicy(BasePolicy):
                 env_actions[agent] = values[member]
         # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
         flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for e in encodings], axis=1)
-        encoding = th.from_numpy(np.ascontiguousarray(flat[:, self._action_perm_numpy]))
+        encoding = th.from_numpy(np.ascontiguousarray(flat[:, self.layout.action_perm]))
         return env_actions, encoding, (th.from_numpy(h), th.from_numpy(c))
-
-    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
-        """Stateless prediction is not meaningful for recurrent actors; use the algorithm's ``predict``."""
-        raise NotImplementedError("Use RecurrentMADDPG.predict(obs, state, episode_start) to act")
 
 
 class MlpPolicy(RMADDPGPolicy):

@@ -185,7 +185,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
 
         :return: per-agent critic and actor losses.
         """
-        policy, k = self.policy, self.replay_buffer.burn_in
+        policy, k = self.policy, self.burn_in
         obs, actions = data.observations, data.actions
         mask = data.mask[:, k:]
         n_valid = mask.sum().clamp(min=1.0)
