@@ -44,7 +44,7 @@ BOXES = {
 CALLS = [
     ("user", "algorithm", "", (0, 0)),
     ("algorithm", "env", "step(actions)", (-0.05, 0.02)),
-    ("algorithm", "policy", "act, q_values,\nreset_state; train: the rest", (0.13, 0.0)),
+    ("algorithm", "policy", "initial_state, reset_state, act,\nq_values; train(): the rest", (0.14, 0.0)),
     ("algorithm", "buffer", "add, sample", (0.06, 0.02)),
     ("policy", "layout", "built from the joint spaces", (-0.11, 0.0)),
     ("policy", "networks", "forward, unroll", (0.07, 0.0)),
@@ -72,11 +72,10 @@ def who_calls_what() -> Path:
         arrow(ax, a, b)
         ax.text((a[0] + b[0]) / 2 + dx, (a[1] + b[1]) / 2 + dy, label, fontsize=7, ha="center", va="center")
     ax.text(
-        0.5,
-        0.62,
-        "BaseAlgorithm.predict hands on to policy.predict",
+        0.52,
+        0.845,
+        "predict: SB3's BaseAlgorithm.predict hands on to policy.predict",
         fontsize=7,
-        ha="center",
         style="italic",
     )
     ax.set_title("Who calls what: green is the contract of sb3_rmaddpg.common", fontsize=10)
