@@ -9,7 +9,7 @@ Pure matplotlib; rerun it when a call across these boundaries is added or remove
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-from method_figures import DENSE_COLOUR, INPUT_COLOUR, LSTM_COLOUR, OUT, arrow, box
+from method_figures import DENSE_COLOUR, INPUT_COLOUR, LSTM_COLOUR, OUT, arrow, box, save
 
 CONTRACT_COLOUR = "#c7e9c0"
 
@@ -79,11 +79,7 @@ def who_calls_what() -> Path:
         style="italic",
     )
     ax.set_title("Who calls what: green is the contract of sb3_rmaddpg.common", fontsize=10)
-    fig.tight_layout()
-    path = OUT / "who_calls_what.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save(fig, "who_calls_what.png", dpi=100)
 
 
 if __name__ == "__main__":

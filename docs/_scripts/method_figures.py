@@ -68,9 +68,14 @@ def architectures() -> Path:
         "observation and action",
         fontsize=10,
     )
+    return save(fig, "architectures.png")
+
+
+def save(fig: plt.Figure, name: str, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``docs/_static/img/<name>`` and close it."""
     fig.tight_layout()
-    path = OUT / "architectures.png"
-    fig.savefig(path, dpi=110)
+    path = OUT / name
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -129,11 +134,7 @@ def sequence_replay() -> Path:
     ax.set(xlim=(-9.5, 31), ylim=(-2.0, 6.3))
     ax.axis("off")
     ax.set_title("sequence_length=4 unless noted: what one sampled sequence covers", fontsize=10)
-    fig.tight_layout()
-    path = OUT / "sequence_replay.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, "sequence_replay.png")
 
 
 if __name__ == "__main__":
