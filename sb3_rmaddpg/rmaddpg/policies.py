@@ -303,15 +303,19 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         if obs.device.type == "cpu" and self._numpy_actors() is not None:
             return self._act_numpy(obs.numpy(), state, deterministic)
         logits, state = self.actor_logits(obs.unsqueeze(1), state)
+        parts = [codec.act(lg[:, :, 0], deterministic) for codec, lg in zip(self.codecs, logits)]
+        env_actions = self._env_actions([action.cpu().numpy() for action, _ in parts])
+        return env_actions, self._agent_order([encoding for _, encoding in parts]), state
+
+    def _env_actions(self, actions: list[np.ndarray]) -> list[np.ndarray]:
+        """Each group's codec actions ``(members, n_envs, ...)`` in the env's values, one array per agent,
+        in agent order."""
         env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
-        encodings = []
-        for gi, (codec, lg) in enumerate(zip(self.codecs, logits)):
-            action, encoding = codec.act(lg[:, :, 0], deterministic)
-            encodings.append(encoding)
-            values = codec.to_env(action.cpu().numpy())
-            for member, agent in enumerate(self.groups[gi]):
+        for group, codec, action in zip(self.groups, self.codecs, actions):
+            values = codec.to_env(action)
+            for member, agent in enumerate(group):
                 env_actions[agent] = values[member]
-        return env_actions, self._agent_order(encodings), state
+        return env_actions
 
     def _numpy_actors(self) -> NumpyActors | None:
         """The actors' NumPy twin, built on first use (None when some layer or codec has none)."""
@@ -325,18 +329,15 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
         """:meth:`act` through :class:`NumpyActors`."""
         logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
-        env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
-        encodings = []
-        for gi, (codec, lg) in enumerate(zip(self.codecs, logits)):
-            action, encoding = codec.act_numpy(lg, deterministic)
-            encodings.append(encoding)
-            values = codec.to_env(action)
-            for member, agent in enumerate(self.groups[gi]):
-                env_actions[agent] = values[member]
+        parts = [codec.act_numpy(lg, deterministic) for codec, lg in zip(self.codecs, logits)]
         # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
-        flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for e in encodings], axis=1)
+        flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for _, e in parts], axis=1)
         encoding = th.from_numpy(np.ascontiguousarray(flat[:, self.layout.action_perm]))
-        return env_actions, encoding, (th.from_numpy(h), th.from_numpy(c))
+        return (
+            self._env_actions([action for action, _ in parts]),
+            encoding,
+            (th.from_numpy(h), th.from_numpy(c)),
+        )
 
 
 class MlpPolicy(RMADDPGPolicy):
