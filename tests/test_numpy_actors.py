@@ -54,6 +54,17 @@ def test_numpy_step_equals_torch_step(policy, share_parameters, env, activation_
     assert_same_step(model.policy, *random_step(model.policy))
 
 
+def test_saturated_lstm_gates_act_as_torch_without_overflow(recwarn):
+    """Gate pre-activations far beyond float32's exp range (weights blown up by a bad update) still give
+    torch's step, and no overflow warning on every step."""
+    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=0)
+    with th.no_grad():
+        for p in model.policy.actors.parameters():
+            p.mul_(1e4)
+    assert_same_step(model.policy, *random_step(model.policy))
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
 def test_soft_stored_actions_are_the_softmax_of_the_perturbed_logits():
     model = RecurrentMADDPG(
         "MlpPolicy", ThreeAgentEnv(), policy_kwargs={**TINY_NET, "stored_actions": "soft"}, seed=0

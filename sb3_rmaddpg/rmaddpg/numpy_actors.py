@@ -25,7 +25,9 @@ from sb3_rmaddpg.common.type_aliases import LSTMState
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
+    """The logistic function as ``(1 + tanh(x / 2)) / 2``: equal to ``1 / (1 + exp(-x))``, but no
+    ``exp`` to overflow (and warn) on a large negative gate pre-activation."""
+    return 0.5 + 0.5 * np.tanh(0.5 * x)
 
 
 #: Activations with a NumPy twin; a policy with another one acts in torch.
