@@ -1,4 +1,8 @@
-"""Packaging for sb3-rmaddpg: runtime requirements are ranges; CI pins torch via constraints.txt."""
+"""Packaging for sb3-rmaddpg: runtime requirements are ranges; CI pins torch via constraints.txt.
+
+install_requires holds only what the package imports to train, evaluate and run the demo; what one part
+needs beyond that is its extra (the zoo's Optuna: ``zoo``; SuperSuit, which only tests and docs use).
+"""
 
 from pathlib import Path
 
@@ -21,13 +25,16 @@ extras = {
         "tqdm",
         "rich",
         "tensorboard>=2.9",
+        "supersuit>=3.9",  # the PettingZoo tests wrap envs with it
     ],
     "docs": [
         "sphinx>=7.4",
         "sphinx-rtd-theme>=2",
         "myst-parser>=3",
         "matplotlib>=3.6",
-        "pyyaml>=6",  # the zoo's API pages import it
+        "optuna>=3.5",  # the zoo's API pages import the zoo
+        "pyyaml>=6",
+        "supersuit>=3.9",  # the PettingZoo tutorial's code wraps envs with it
     ],
     "benchmarks": [
         "mpe2>=1.2",
@@ -76,12 +83,9 @@ setup(
     python_requires=">=3.10",
     install_requires=[
         "stable-baselines3>=2.3,<3",
-        "sb3-contrib>=2.3,<3",
         "torch>=2.3",
         "gymnasium>=0.29.1,<2",
         "pettingzoo>=1.24",
-        "supersuit>=3.9",
-        "optuna>=3.5",
         "numpy>=1.24",
     ],
     extras_require=extras,

@@ -11,7 +11,7 @@ silent communication are dropped). Two conditions:
 Four learners from the paper's comparison (the same definitions as ``benchmarks/paper``): MADDPG, MADDPG on 4
 stacked frames (SB3's ``VecFrameStack``), R-MADDPG, and the recurrent critic only. Each run trains with one
 torch thread, then its greedy policy plays the same fixed evaluation episodes (env seeds from
-``EVAL_SEED``) as every other run, and a random team plays them too for scale.
+``EVAL_SEED_OFFSET``) as every other run, and a random team plays them too for scale.
 
 A run's ``result.json`` is written last and atomically, so a killed sweep resumes where it stopped::
 
@@ -45,6 +45,8 @@ from benchmarks.paper.experiments import ARCHITECTURES, write_json
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.envs.channel import CommChannel, HideObservation, simple_spread_slices
+from sb3_rmaddpg.envs.scripted import RandomTeam
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
 OUT = Path("benchmarks/results/comm_spread")
 N_AGENTS = 2
@@ -52,7 +54,6 @@ MAX_CYCLES = 25
 COMM_BUDGET = 10
 CONDITIONS = ("hidden", "channel")
 ARCHS = ("maddpg", "maddpg-fs4", "rmaddpg", "critic")
-EVAL_SEED = 1_000_000
 EVAL_EPISODES = 50
 
 
@@ -93,7 +94,7 @@ def run_dir(root: Path, settings: Settings, condition: str, arch: str, seed: int
 
 def evaluate(model: Any, condition: str, arch: str) -> dict[str, float | list[float]]:
     """Greedy returns (mean over agents, summed over the episode) on the fixed evaluation episodes."""
-    env = make_env(condition, arch, 10, seed=EVAL_SEED)
+    env = make_env(condition, arch, 10, seed=EVAL_SEED_OFFSET)
     metrics = evaluate_metrics(model, env, n_eval_episodes=EVAL_EPISODES, deterministic=True)
     result: dict[str, float | list[float]] = {
         "eval_return": float(metrics["reward"].mean()),
@@ -155,23 +156,12 @@ def train_run(condition: str, arch: str, seed: int, settings: Settings, root: Pa
     return result
 
 
-class RandomTeam:
-    """Uniformly random actions, for the scale of the returns."""
-
-    def __init__(self, env: VecEnv) -> None:
-        self.env = env
-
-    def predict(self, obs: Any, state: Any, episode_start: Any, deterministic: bool) -> tuple[list, None]:
-        return [self.env.action_space.sample() for _ in range(self.env.num_envs)], None
-
-
 def random_return(root: Path) -> float:
     """The random team's mean return on the evaluation episodes, computed once and kept."""
     path = root / "random.json"
     if not path.is_file():
-        env = make_env("hidden", "maddpg", 10, seed=EVAL_SEED)
-        env.action_space.seed(0)
-        metrics = evaluate_metrics(RandomTeam(env), env, n_eval_episodes=EVAL_EPISODES)
+        env = make_env("hidden", "maddpg", 10, seed=EVAL_SEED_OFFSET)
+        metrics = evaluate_metrics(RandomTeam(env.action_space, seed=0), env, n_eval_episodes=EVAL_EPISODES)
         write_json(path, {"eval_return": float(metrics["reward"].mean())})
     return json.loads(path.read_text())["eval_return"]
 

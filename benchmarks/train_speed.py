@@ -48,6 +48,7 @@ from benchmarks.step_profile import before_after, format_profile
 from benchmarks.update_speed import PREVIOUS, ROOT, bench_update
 from sb3_rmaddpg.envs import make_arrival_vec_env
 from sb3_rmaddpg.rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -56,8 +57,8 @@ RESULTS = Path(__file__).parent / "results"
 #: main before issue 12's loop work, for the step profile's "before".
 BEFORE_ISSUE_12 = "ba22048"
 PARTS = ("arrival", "arrival_acting", "simple_spread", "returns", "step_profile", "update")
-TRAIN_FREQ = 100
-PAPER = {"learning_rate": 0.01, "gamma": 0.95, "tau": 0.01, "train_freq": TRAIN_FREQ}
+TRAIN_FREQ = PAPER_HYPERPARAMS["train_freq"]
+PAPER = {key: PAPER_HYPERPARAMS[key] for key in ("learning_rate", "gamma", "tau", "train_freq")}
 ARRIVAL_ENV = {"observability": "partial", "comm_budget": 20, "max_steps": 100}
 ARRIVAL_CONFIGS = [(policy, n_envs) for policy in ("MlpPolicy", "LstmPolicy") for n_envs in (1, 16)]
 

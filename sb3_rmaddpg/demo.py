@@ -24,9 +24,10 @@ from stable_baselines3.common.logger import configure
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.common.learn_plan import plan_learn, resolve_torch_threads, torch_thread_count
-from sb3_rmaddpg.envs import SimultaneousArrivalEnv
-from sb3_rmaddpg.envs.baselines import RandomTeam, StraightToGoal
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS
+from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal
+from sb3_rmaddpg.experiment import draw_episode, record_episode
+from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 
 #: (key, what it measures); lower is better for the first two
 MEASURES = {
@@ -36,52 +37,7 @@ MEASURES = {
     "reward": "episode reward",
 }
 EVAL_SEED, CURVE_SEED = 10_000, 20_000
-TRAIN_FREQ = 100  # steps of each env between updates (the paper's)
-__all__ = ["RandomTeam", "StraightToGoal", "draw_episode", "main", "record_episode"]
-
-
-def record_episode(
-    model: Any, env_kwargs: dict[str, Any], seed: int, frame_steps: tuple[int, ...] = ()
-) -> dict[str, Any]:
-    """One greedy episode of one team: positions, goal, delivered messages, distances, budget left, and the
-    renderer's frames at ``frame_steps`` (0 is the start)."""
-    env = SimultaneousArrivalEnv(render_mode="rgb_array" if frame_steps else None, **env_kwargs)
-    obs, _ = env.reset(seed=seed)
-    core = env.core
-    positions, sent, budget, state, done = [core.positions[0].copy()], [], [1.0], None, False
-    frames = {0: env.render()} if 0 in frame_steps else {}
-    while not done:
-        start = np.array([not sent])
-        action, state = model.predict(obs, state=state, episode_start=start, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        positions.append(core.positions[0].copy())
-        sent.append(core.sent[0].copy())
-        budget.append(info["budget_left"])
-        if len(sent) in frame_steps:
-            frames[len(sent)] = env.render()
-        done = terminated or truncated
-    positions_array, goal = np.array(positions), core.goal[0].copy()
-    return {
-        "positions": positions_array,
-        "goal": goal,
-        "sent": np.array(sent),
-        "distances": np.linalg.norm(positions_array - goal, axis=-1),
-        "budget": np.array(budget),
-        "frames": frames,
-    }
-
-
-def draw_episode(ax: Any, episode: dict[str, np.ndarray]) -> None:
-    """Trajectories from :func:`record_episode` on a matplotlib axis, in the renderer's colours:
-    o marks each start, * each step where the agent's message went out, X the goal."""
-    positions, sent = episode["positions"], episode["sent"]
-    for agent in range(positions.shape[1]):
-        colour = AGENT_COLOURS[agent % len(AGENT_COLOURS)] / 255
-        steps = np.flatnonzero(sent[:, agent]) + 1  # positions[0] is the start, before any step
-        ax.plot(positions[:, agent, 0], positions[:, agent, 1], color=colour, label=f"agent {agent}")
-        ax.scatter(*positions[0, agent], color=colour, marker="o", s=50)
-        ax.scatter(positions[steps, agent, 0], positions[steps, agent, 1], color=colour, marker="*", s=90)
-    ax.scatter(*episode["goal"], color="black", marker="X", s=120, label="goal")
+TRAIN_FREQ = PAPER_HYPERPARAMS["train_freq"]  # steps of each env between updates
 
 
 def measure(team: Any, env_kwargs: dict[str, Any], episodes: int, seed: int) -> dict[str, np.ndarray]:

@@ -1,7 +1,7 @@
 """Paired evaluation: every learner and every reference team plays the same fixed episodes.
 
-Episode k of every evaluation starts from the env seeded ``EVAL_SEED + k``, whatever the run, its seed or
-its architecture, so two teams' returns can be compared episode by episode (a paired difference has a far
+Episode k of every evaluation starts from the env seeded ``EVAL_SEED_OFFSET + k``, whatever the run, its seed
+or its architecture, so two teams' returns can be compared episode by episode (a paired difference has a far
 smaller standard error than two independent means: the start positions explain most of a return). Each
 policy is evaluated greedy (argmax, what would be deployed) and sampled (the exploring Gumbel-softmax
 policy, which the training curves follow), with torch seeded alike for the sampled pass.
@@ -19,9 +19,10 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import VecEnv
 
-#: Evaluation episodes per policy and mode, and the seed of the first (far from any training seed).
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
+
+#: Evaluation episodes per policy and mode (the first seeded EVAL_SEED_OFFSET, far from any training seed).
 EVAL_EPISODES = 1000
-EVAL_SEED = 1_000_000
 MODES = ("greedy", "sampled")
 
 
@@ -80,8 +81,10 @@ def evaluate_paired(policy: Any, make_eval_env: Any, episodes: int = EVAL_EPISOD
     """
     results = {}
     for mode in MODES:
-        th.manual_seed(EVAL_SEED)
-        results[mode] = play(policy, make_eval_env(episodes, EVAL_SEED), deterministic=mode == "greedy")
+        th.manual_seed(EVAL_SEED_OFFSET)
+        results[mode] = play(
+            policy, make_eval_env(episodes, EVAL_SEED_OFFSET), deterministic=mode == "greedy"
+        )
     return results
 
 

@@ -27,8 +27,9 @@ import sb3_rmaddpg
 from benchmarks.paper.authors_bug import inject_observation_shift
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.common.utils import write_atomically
+from sb3_rmaddpg.rmaddpg.paper import EPISODE_STEPS, PAPER_HYPERPARAMS
 
-MAX_STEPS = 100
+MAX_STEPS = EPISODE_STEPS
 
 
 @dataclass(frozen=True)
@@ -75,14 +76,11 @@ BUFFERS: dict[str, dict[str, Any]] = {
 #: What the paper (Section 5.1) and the authors' code used; recorded next to ours in every config.
 PAPER_SETTINGS = {
     "episodes": 15_000,
-    "batch_size": 256,
+    "batch_size": PAPER_HYPERPARAMS["batch_size"],
     "n_envs": 1,
     "updates_per_episode": 1.0,
-    "learning_starts_episodes": 256,
-    "learning_rate": 0.01,
-    "tau": 0.01,
-    "gamma": 0.95,
-    "buffer_size": 1_000_000,
+    "learning_starts_episodes": PAPER_HYPERPARAMS["learning_starts"] // EPISODE_STEPS,
+    **{key: PAPER_HYPERPARAMS[key] for key in ("learning_rate", "tau", "gamma", "buffer_size")},
     "seeds": 4,
     # The paper's equation; its figures were made with its code's reward ("original").
     "reward": "paper",
@@ -133,16 +131,14 @@ class Settings:
                 f"updates_per_episode={self.updates_per_episode} with n_envs={self.n_envs} gives no update"
             )
         return {
-            "learning_rate": 0.01,
-            "tau": 0.01,
-            "gamma": 0.95,
+            **{key: PAPER_HYPERPARAMS[key] for key in ("learning_rate", "tau", "gamma")},
             "batch_size": self.batch_size,
             # One training per episode of every env, as the paper's one update per 100 steps.
             "train_freq": MAX_STEPS,
             "gradient_steps": gradient_steps,
             "learning_starts": self.learning_starts_episodes * MAX_STEPS,
             # Never overwrites anything in a run this long, like the paper's 1e6, without holding 1e6 rows.
-            "buffer_size": min(1_000_000, self.episodes * MAX_STEPS),
+            "buffer_size": min(PAPER_HYPERPARAMS["buffer_size"], self.episodes * MAX_STEPS),
         }
 
 

@@ -29,8 +29,8 @@ from benchmarks.paper.experiments import (
 )
 from benchmarks.paper.tables import return_table
 from sb3_rmaddpg import RecurrentMADDPG
-from sb3_rmaddpg.demo import draw_episode, record_episode
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
+from sb3_rmaddpg.experiment import draw_episode, record_episode
 
 #: progress.csv columns that the figures plot, and their names in the loaded frame.
 CURVE_COLUMNS = {

@@ -18,8 +18,7 @@ import pandas as pd
 from benchmarks.paper.bounds import LEVELS, RadialModel
 from benchmarks.paper.evaluation import evaluate_paired, paired_difference, summary
 from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
-from sb3_rmaddpg.demo import RandomTeam
-from sb3_rmaddpg.envs.scripted import StraightToGoal, WaitForTeammate
+from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal, WaitForTeammate
 
 COLUMNS = (
     "| configuration | seeds | greedy return | vs straight (paired) | sampled return | Σd² | 2\\|Δd\\| "

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from sb3_rmaddpg import RecurrentMADDPG, demo
+from sb3_rmaddpg.experiment import record_episode
 
 STATIC = Path(__file__).resolve().parents[1] / "_static"
 FRAME_STEPS = (0, 20, 50, 100)
@@ -47,7 +48,7 @@ def main() -> None:
     settings = summary["settings"]
     env_kwargs = {"observability": settings["observability"], "comm_budget": settings["comm_budget"]}
     model = RecurrentMADDPG.load(args.work / "model.zip")
-    episode = demo.record_episode(model, env_kwargs, seed=settings["seed"], frame_steps=FRAME_STEPS)
+    episode = record_episode(model, env_kwargs, seed=settings["seed"], frame_steps=FRAME_STEPS)
     img = STATIC / "img"
     shutil.copyfile(args.work / "summary.json", STATIC / "demo_summary.json")
     demo.plot_learning_curve(args.work / "progress.csv", summary, img / "learning_curves.png")

@@ -1,53 +1,52 @@
 """Evaluation that reports the env's own metrics, not only the return.
 
 SB3's ``evaluate_policy`` returns episode rewards; the paper's measures are per-step ``info`` values
-(team distance, difference, messages) averaged over each episode, so this walks a VecEnv with the
-recurrent state carried exactly as ``evaluate_policy`` does and averages every numeric ``info`` key.
+(team distance, difference, messages) averaged over each episode. This runs ``evaluate_policy`` itself (its
+episode split, its recurrent state and episode starts) and gathers, through its per-env ``callback``, the
+same :class:`~sb3_rmaddpg.common.metrics.EpisodeMetrics` means as the training logs.
 """
 
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_rmaddpg.common.vec_env import metric_keys
+from sb3_rmaddpg.common.metrics import EpisodeMetrics
 
 
 def evaluate_metrics(
     model: Any, env: VecEnv, n_eval_episodes: int = 100, deterministic: bool = True
 ) -> dict[str, np.ndarray]:
-    """Run ``n_eval_episodes`` episodes spread over the envs (as SB3 does) and return, per episode,
-    ``"reward"`` (the summed reward), ``"length"``, the episode mean of every numeric info key and,
+    """Run ``n_eval_episodes`` episodes spread over the envs (SB3's ``evaluate_policy``) and return, per
+    episode, ``"reward"`` (the summed reward), ``"length"``, the episode mean of every numeric info key and,
     as ``"<key>_last"``, its value at the episode's end (as the algorithm logs them).
+
+    The rewards are summed here, step by step, so that an env without a ``Monitor`` gives them too.
 
     :param model: anything with SB3's recurrent ``predict(obs, state, episode_start, deterministic)``
     """
-    n_envs = env.num_envs
-    targets = np.array([(n_eval_episodes + i) // n_envs for i in range(n_envs)])
-    counts = np.zeros(n_envs, dtype=int)
+    metrics = EpisodeMetrics(env.num_envs)
+    returns, lengths = np.zeros(env.num_envs), np.zeros(env.num_envs)
     results: dict[str, list[float]] = {"reward": [], "length": []}
-    sums: dict[str, np.ndarray] = {}
-    returns, lengths = np.zeros(n_envs), np.zeros(n_envs)
-    obs, state = env.reset(), None
-    episode_start = np.ones(n_envs, dtype=bool)
-    while (counts < targets).any():
-        actions, state = model.predict(obs, state, episode_start, deterministic)
-        obs, rewards, dones, infos = env.step(actions)
-        returns += rewards
-        lengths += 1
-        for key in metric_keys(infos[0]):
-            sums.setdefault(key, np.zeros(n_envs))
-            sums[key] += [info.get(key, np.nan) for info in infos]
-        for idx in np.flatnonzero(dones):
-            if counts[idx] < targets[idx]:
-                results["reward"].append(returns[idx])
-                results["length"].append(lengths[idx])
-                for key, total in sums.items():
-                    results.setdefault(key, []).append(total[idx] / lengths[idx])
-                    results.setdefault(f"{key}_last", []).append(infos[idx].get(key, np.nan))
-                counts[idx] += 1
-            returns[idx] = lengths[idx] = 0
-            for total in sums.values():
-                total[idx] = 0.0
-        episode_start = dones
+
+    def record(locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        """Called by ``evaluate_policy`` for each env still to finish its episodes, after each step."""
+        env_index, done = locals_["i"], locals_["done"]
+        returns[env_index] += locals_["reward"]
+        lengths[env_index] += 1
+        ended = metrics.add([locals_["info"]], [done], envs=[env_index])
+        if not done:
+            return
+        results["reward"].append(returns[env_index])
+        results["length"].append(lengths[env_index])
+        for episode in ended:
+            for key, mean in episode.means.items():
+                results.setdefault(key, []).append(mean)
+                results.setdefault(f"{key}_last", []).append(episode.last[key])
+        returns[env_index] = lengths[env_index] = 0
+
+    evaluate_policy(
+        model, env, n_eval_episodes, deterministic, callback=record, return_episode_rewards=True, warn=False
+    )
     return {key: np.asarray(values) for key, values in results.items()}

@@ -43,13 +43,14 @@ from sb3_rmaddpg.common.learn_plan import (
     resolve_torch_threads,
     torch_thread_count,
 )
+from sb3_rmaddpg.common.metrics import EpisodeMetrics
 from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
 from sb3_rmaddpg.common.save_util import SaveLoadMixin
 from sb3_rmaddpg.common.type_aliases import RNNStates
-from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env, metric_keys
+from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 
 #: attributes that live only within one run, never saved
-_PER_RUN_STATE = ("_rnn_states", "_metric_sums", "_metric_steps", "_last_dump_timesteps")
+_PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_last_dump_timesteps")
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
@@ -151,8 +152,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         self.torch_threads = check_torch_threads(torch_threads)
         self._last_dump_timesteps: int | None = None
         self._rnn_states: RNNStates | None = None
-        self._metric_sums: dict[str, np.ndarray] = {}
-        self._metric_steps = np.zeros(0)
+        self._episode_metrics = EpisodeMetrics(0)
         self.ep_metric_buffer: dict[str, deque] = {}
         if _init_setup_model:
             self._setup_model()
@@ -242,7 +242,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         )
         if env_reset or self._rnn_states is None:
             self._rnn_states = self.policy.initial_state(self.n_envs)
-            self._metric_sums, self._metric_steps = {}, np.zeros(0)
+            self._episode_metrics = EpisodeMetrics(self.n_envs)
         if reset_num_timesteps:
             self.ep_metric_buffer = {}
             self._last_dump_timesteps = None
@@ -346,21 +346,10 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
     def _update_info_metrics(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
         """Average each numeric ``info`` value over its episode (the paper's per-step measures), and keep
         its value at the episode's end as ``<key>_last`` (what a counter such as messages_sent means)."""
-        keys = metric_keys(infos[0])
-        if not keys and not self._metric_sums:  # the env reports no metrics (most steps of most envs)
-            return
-        if set(keys) != set(self._metric_sums) or len(self._metric_steps) != len(infos):
-            self._metric_sums = {key: np.zeros(len(infos)) for key in keys}
-            self._metric_steps = np.zeros(len(infos))
-        for key in keys:
-            self._metric_sums[key] += [info.get(key, np.nan) for info in infos]
-        self._metric_steps += 1
-        for idx in np.flatnonzero(dones):
-            for key in keys:
-                self._record_metric(key, self._metric_sums[key][idx] / self._metric_steps[idx])
-                self._record_metric(f"{key}_last", infos[idx].get(key, np.nan))
-                self._metric_sums[key][idx] = 0.0
-            self._metric_steps[idx] = 0
+        for episode in self._episode_metrics.add(infos, dones):
+            for key, mean in episode.means.items():
+                self._record_metric(key, mean)
+                self._record_metric(f"{key}_last", episode.last[key])
 
     def _record_metric(self, key: str, value: float) -> None:
         buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))

@@ -1,6 +1,7 @@
-"""Scripted teams for the arrival task: reference rows that any learner's return can be read against.
+"""Reference teams for the arrival task: rows that any learner's return can be read against. The random team
+is what any learning must beat; the scripted ones what the rewards ask for without memory or messages.
 
-Both act on batched observations ``(..., n_agents, obs_dim)`` in the layout of
+The scripted teams act on batched observations ``(..., n_agents, obs_dim)`` in the layout of
 :meth:`~sb3_rmaddpg.envs.arrival.ArrivalCore.observe` (``[own x, own y, goal x, goal y, one (x, y) slot per
 teammate, budget]``), through the recurrent ``predict`` that SB3's evaluation and
 :func:`~sb3_rmaddpg.common.evaluation.evaluate_metrics` call, and never communicate.
@@ -50,10 +51,27 @@ class StraightToGoal(ScriptedTeam):
     Under the paper's reward this is optimal up to the jitter at the goal (the team cost is
     ``2 max(d_0, d_1)``, which no waiting lowers). Under the authors' reward the nearer agent should wait,
     which this team does not.
+
+    :param stop_at_goal: stand still within half a step of the goal on both axes, where a step would
+        overshoot (no jitter: a near-floor of the per-step team distance)
     """
 
+    def __init__(self, stop_at_goal: bool = False) -> None:
+        self.stop_at_goal = stop_at_goal
+
     def physical(self, observation: np.ndarray) -> np.ndarray:
-        return toward_goal(observation)
+        physical = toward_goal(observation)
+        if self.stop_at_goal:
+            gap = observation[..., 2:4] - observation[..., 0:2]
+            physical[np.abs(gap).max(axis=-1) < STEP_SIZE / 2] = 0
+        return physical
+
+
+class StandStill(ScriptedTeam):
+    """No agent ever moves: the scale of a team distance that learning has to beat."""
+
+    def physical(self, observation: np.ndarray) -> np.ndarray:
+        return np.zeros(observation.shape[:-1], dtype=int)
 
 
 class WaitForTeammate(ScriptedTeam):
@@ -77,3 +95,22 @@ class WaitForTeammate(ScriptedTeam):
         margin = others - own[..., None]
         balance = (margin > STEP_SIZE / 2).sum(-1) - (margin < -STEP_SIZE / 2).sum(-1)
         return np.where(own + STEP_SIZE / 2 > balance, toward_goal(observation), 0)
+
+
+class RandomTeam:
+    """Uniformly random actions (moves and messages), the baseline to beat; for any env's joint action space.
+
+    :param action_space: the env's joint action space, seeded here with ``seed``
+    """
+
+    def __init__(self, action_space: Any, seed: int) -> None:
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(
+        self, observation: Any, state: Any, episode_start: Any, deterministic: bool
+    ) -> tuple[np.ndarray | list, None]:
+        """One sample per env: stacked, or a list of them for ``Dict``/``Tuple`` spaces (a VecEnv's format)."""
+        n_envs = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
+        samples = [self.action_space.sample() for _ in range(n_envs)]
+        return (samples if isinstance(samples[0], (dict, tuple)) else np.stack(samples)), None

@@ -29,13 +29,15 @@ from sb3_rmaddpg.common.learn_plan import TorchThreads
 from sb3_rmaddpg.common.networks import clip_grad_norm_per_member
 from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
+from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy, RMADDPGPolicy
 
 SelfRecurrentMADDPG = TypeVar("SelfRecurrentMADDPG", bound="RecurrentMADDPG")
 
 
 class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
-    """Recurrent Multi-Agent DDPG. Defaults are the paper's (Section 5.1).
+    """Recurrent Multi-Agent DDPG. Defaults are the paper's (Section 5.1:
+    :data:`~sb3_rmaddpg.rmaddpg.paper.PAPER_HYPERPARAMS`).
 
     :param policy: ``"LstmPolicy"`` (R-MADDPG), ``"MlpPolicy"`` (MADDPG) or a policy class
     :param env: see :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
@@ -68,14 +70,14 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         self,
         policy: str | type[RMADDPGPolicy],
         env: GymEnv | str | VecEnv | Any | None,
-        learning_rate: float | Schedule = 0.01,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 25_600,
-        batch_size: int = 256,
-        tau: float = 0.01,
-        gamma: float = 0.95,
-        train_freq: int | tuple[int, str] = 100,
-        gradient_steps: int = 1,
+        learning_rate: float | Schedule = PAPER_HYPERPARAMS["learning_rate"],
+        buffer_size: int = PAPER_HYPERPARAMS["buffer_size"],
+        learning_starts: int = PAPER_HYPERPARAMS["learning_starts"],
+        batch_size: int = PAPER_HYPERPARAMS["batch_size"],
+        tau: float = PAPER_HYPERPARAMS["tau"],
+        gamma: float = PAPER_HYPERPARAMS["gamma"],
+        train_freq: int | tuple[int, str] = PAPER_HYPERPARAMS["train_freq"],
+        gradient_steps: int = PAPER_HYPERPARAMS["gradient_steps"],
         max_grad_norm: float = 0.5,
         actor_regularization: float = 1e-3,
         sequence_length: int | None = None,
@@ -128,7 +130,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
-    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+    def train(self, gradient_steps: int, batch_size: int = PAPER_HYPERPARAMS["batch_size"]) -> None:
         """Do ``gradient_steps`` updates on batches of ``batch_size`` sequences and log the losses."""
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.policy.actor_optimizer, self.policy.critic_optimizer])

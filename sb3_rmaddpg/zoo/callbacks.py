@@ -7,7 +7,7 @@ import optuna
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_rmaddpg.common.vec_env import metric_keys
+from sb3_rmaddpg.common.metrics import EpisodeMetrics
 
 #: ``--metric`` value that means the evaluation mean episode reward.
 REWARD = "reward"
@@ -15,9 +15,9 @@ REWARD = "reward"
 
 class MetricEvalCallback(EvalCallback):
     """SB3's ``EvalCallback`` that also averages the env's numeric ``info`` values (``team_dist``,
-    ``team_diff``, ...) over each evaluation episode's steps, as the algorithm's ``ep_metric_buffer``
-    does for training episodes, so evaluations speak the paper's per-step measures and not only the
-    return.
+    ``team_diff``, ...) over each evaluation episode's steps with the accumulator behind the algorithm's
+    ``ep_metric_buffer`` (:class:`~sb3_rmaddpg.common.metrics.EpisodeMetrics`), so evaluations speak the
+    paper's per-step measures and not only the return.
 
     The means of the last evaluation are in ``last_metrics`` (also for ``callback_after_eval``) and
     logged as ``eval/<key>``.
@@ -27,33 +27,27 @@ class MetricEvalCallback(EvalCallback):
         super().__init__(eval_env, **kwargs)
         self.last_metrics: dict[str, float] = {}
         self._episode_metrics: dict[str, list[float]] = {}
-        self._running: dict[int, dict[str, float]] = {}
-        self._steps: dict[int, int] = {}
+        self._metrics = EpisodeMetrics(self.eval_env.num_envs)
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         """Called by ``evaluate_policy`` for each env after each step (SB3's hook for ``is_success``)."""
         super()._log_success_callback(locals_, globals_)
-        env_index, info = locals_["i"], locals_["info"]
-        sums = self._running.setdefault(env_index, {})
-        for key in metric_keys(info):
-            sums[key] = sums.get(key, 0.0) + float(info[key])
-        self._steps[env_index] = self._steps.get(env_index, 0) + 1
-        if locals_["done"]:
-            for key, total in sums.items():
+        for episode in self._metrics.add([locals_["info"]], [locals_["done"]], envs=[locals_["i"]]):
+            for key, mean in episode.means.items():
                 episodes = self._episode_metrics.setdefault(key, [])
-                episodes.append(total / self._steps[env_index])
+                episodes.append(mean)
                 # Kept up to date episode by episode, so that EvalCallback's logger dump and its
                 # callback_after_eval, both run before _on_step returns, see this evaluation's means.
                 self.last_metrics[key] = float(np.mean(episodes))
                 self.logger.record(f"eval/{key}", self.last_metrics[key])
-            self._running[env_index], self._steps[env_index] = {}, 0
 
     def _is_evaluation_step(self) -> bool:
         return self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
 
     def _on_step(self) -> bool:
         if self._is_evaluation_step():
-            self.last_metrics, self._episode_metrics, self._running, self._steps = {}, {}, {}, {}
+            self.last_metrics, self._episode_metrics = {}, {}
+            self._metrics = EpisodeMetrics(self.eval_env.num_envs)
         return super()._on_step()
 
 

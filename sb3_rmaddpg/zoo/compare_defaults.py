@@ -38,12 +38,14 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.envs import ENV_ID
-from sb3_rmaddpg.envs.arrival import STEP_SIZE
+from sb3_rmaddpg.envs.scripted import StandStill, StraightToGoal
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
+from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 from sb3_rmaddpg.zoo.callbacks import MetricEvalCallback
 from sb3_rmaddpg.zoo.cli import StoreDict, integer, make_parser
 from sb3_rmaddpg.zoo.utils import (
-    EVAL_SEED_OFFSET,
     ZooEnv,
     make_model,
     read_hyperparams,
@@ -53,14 +55,9 @@ from sb3_rmaddpg.zoo.utils import (
 #: The task compared: the reference policies below read its observations.
 ARRIVAL = ZooEnv(ENV_ID, ENV_ID)
 
+#: The ``paper`` arm: the paper's values (its replay capacity aside) and whole-episode sequences.
 PAPER = {
-    "learning_rate": 0.01,
-    "tau": 0.01,
-    "batch_size": 256,
-    "learning_starts": 25_600,
-    "gamma": 0.95,
-    "train_freq": 100,
-    "gradient_steps": 1,
+    **{key: value for key, value in PAPER_HYPERPARAMS.items() if key != "buffer_size"},
     "sequence_length": None,
 }
 PAPER_VALUES = ("learning_rate", "tau", "batch_size", "learning_starts")
@@ -126,23 +123,13 @@ def run(
 
 
 def fixed_policy_metrics(args: argparse.Namespace, greedy: bool) -> dict[str, float]:
-    """Per-step ``team_dist``/``team_diff`` of standing still or of stepping towards the goal, on the
-    evaluation episodes."""
+    """Per-step ``team_dist``/``team_diff`` of standing still or of stepping towards the goal (and stopping
+    there), on the evaluation episodes."""
     env = ARRIVAL.make(args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
-    obs = env.reset()
-    totals: dict[str, float] = {"team_dist": 0.0, "team_diff": 0.0}
-    max_steps = args.env_kwargs.get("max_steps", 100)
-    for _ in range(max_steps):
-        offset = obs[..., 2:4] - obs[..., 0:2]  # goal minus own position, (n_envs, n_agents, 2)
-        along_x = np.abs(offset[..., 0]) >= np.abs(offset[..., 1])
-        physical = np.where(along_x, np.where(offset[..., 0] > 0, 1, 2), np.where(offset[..., 1] > 0, 3, 4))
-        physical[np.abs(offset).max(axis=-1) < STEP_SIZE / 2] = 0
-        actions = np.stack([physical if greedy else np.zeros_like(physical), np.zeros_like(physical)], -1)
-        obs, _, _, infos = env.step(actions)
-        for key in totals:
-            totals[key] += float(np.mean([info[key] for info in infos]))
+    team = StraightToGoal(stop_at_goal=True) if greedy else StandStill()
+    metrics = evaluate_metrics(team, env, n_eval_episodes=args.eval_episodes)
     env.close()
-    return {key: total / max_steps for key, total in totals.items()}
+    return {key: float(metrics[key].mean()) for key in ("team_dist", "team_diff")}
 
 
 def summarise(runs: dict[str, list[list[dict[str, float]]]], target: float) -> dict[str, Any]:

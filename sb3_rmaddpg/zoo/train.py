@@ -23,6 +23,7 @@ import optuna
 import yaml
 from stable_baselines3.common.utils import get_latest_run_id
 
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 from sb3_rmaddpg.zoo.callbacks import MetricEvalCallback
 from sb3_rmaddpg.zoo.cli import (
     add_run_args,
@@ -34,7 +35,6 @@ from sb3_rmaddpg.zoo.cli import (
     storage,
 )
 from sb3_rmaddpg.zoo.utils import (
-    EVAL_SEED_OFFSET,
     ZooEnv,
     env_name,
     make_model,

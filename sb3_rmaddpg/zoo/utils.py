@@ -52,9 +52,6 @@ HEARTBEAT_INTERVAL = 60
 #: Optuna creates it) before any worker fails it as orphaned: the worker died in between. Compared
 #: with the trial's start time, so on several machines their clocks must agree to well within this.
 ORPHAN_GRACE_SECONDS = 60
-#: Seed of evaluation envs past the training seeds (``seed + k``), so no run evaluates on its training
-#: episodes, and every trial of a study on the same ones.
-EVAL_SEED_OFFSET = 1_000_000
 
 
 @dataclass(frozen=True)

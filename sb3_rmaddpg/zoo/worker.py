@@ -15,6 +15,7 @@ import optuna
 from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial
 
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 from sb3_rmaddpg.zoo.callbacks import REWARD, TrialEvalCallback
 from sb3_rmaddpg.zoo.samplers import SearchSpace, sample_hyperparams
 from sb3_rmaddpg.zoo.study import (
@@ -26,7 +27,6 @@ from sb3_rmaddpg.zoo.study import (
     make_sampler,
 )
 from sb3_rmaddpg.zoo.utils import (
-    EVAL_SEED_OFFSET,
     fail_orphaned_trials,
     make_model,
     make_storage,
