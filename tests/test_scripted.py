@@ -1,4 +1,4 @@
-"""The reference teams of ``sb3_rmaddpg.envs.scripted`` on hand-made arrival observations and the batched env."""
+"""The reference teams of ``sb3_rmaddpg.envs.scripted`` on hand-made arrival observations and on envs."""
 
 import numpy as np
 from mpe2 import simple_spread_v4

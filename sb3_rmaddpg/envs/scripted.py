@@ -110,7 +110,7 @@ class RandomTeam:
     def predict(
         self, observation: Any, state: Any, episode_start: Any, deterministic: bool
     ) -> tuple[np.ndarray | list, None]:
-        """One sample per env: stacked, or a list of them for ``Dict``/``Tuple`` spaces (a VecEnv's format)."""
+        """One sample per env: stacked, or a list for ``Dict``/``Tuple`` spaces (a VecEnv's format)."""
         n_envs = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
         samples = [self.action_space.sample() for _ in range(n_envs)]
         return (samples if isinstance(samples[0], (dict, tuple)) else np.stack(samples)), None
