@@ -94,8 +94,9 @@ def test_zips_saved_before_the_policy_contract_load_and_act_as_saved(policy):
     for actor in (model, alone):
         got = predictions(actor, steps)
         np.testing.assert_array_equal(np.stack([action for action, _ in got]), recorded[f"{policy}_actions"])
-        np.testing.assert_array_equal(got[-1][1][0], recorded[f"{policy}_state_h"])
-        np.testing.assert_array_equal(got[-1][1][1], recorded[f"{policy}_state_c"])
+        # Actions exactly; states to float32 rounding (the NumPy logistic has been rewritten since).
+        np.testing.assert_allclose(got[-1][1][0], recorded[f"{policy}_state_h"], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(got[-1][1][1], recorded[f"{policy}_state_c"], rtol=1e-6, atol=1e-7)
 
 
 def box(width: int, low: float = -1.0) -> spaces.Box:
