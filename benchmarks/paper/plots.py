@@ -21,6 +21,7 @@ from matplotlib.axes import Axes
 from benchmarks.paper.experiments import (
     ARCHITECTURES,
     EXAMPLES_CONFIG,
+    EXPERIMENT_REWARDS,
     EXPERIMENT_SETTINGS,
     EXPERIMENTS,
     PAPER_SETTINGS,
@@ -317,6 +318,8 @@ def write_report(
             "",
         ]
     for experiment, configs in EXPERIMENTS.items():
+        if EXPERIMENT_REWARDS.get(experiment, settings.reward) != settings.reward:
+            continue
         own = EXPERIMENT_SETTINGS.get(experiment)
         ours = own is not None and own.tag == settings.tag
         if out != root and not ours and experiment not in requested:
