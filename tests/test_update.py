@@ -59,6 +59,36 @@ def test_critic_loss_uses_the_td_target(variant, terminate, monkeypatch):
         assert critic_loss[agent] == pytest.approx(expected.item(), rel=1e-5)
 
 
+@pytest.mark.parametrize("variant", ["mlp", "critic_only", "lstm", "burn_in"])
+def test_target_actions_are_the_target_actors_at_the_next_observation(variant, monkeypatch):
+    """a'_{t+1} given to the target critic is the target actors' action at o_{t+1}: memoryless target
+    actors read o_{t+1} alone, recurrent ones reach it unrolled from o_0 over the real observations."""
+    model = filled_model(variant, terminate=False)
+    policy = model.policy
+    monkeypatch.setattr(policy, "soft_actions", policy._agent_order)  # the logits, without noise
+    seen = {}
+
+    def next_q_values(obs, actions, next_obs, next_actions, state):
+        seen["next_actions"] = next_actions
+        return th.zeros(policy.joint.n_agents, *next_obs.shape[:-1])
+
+    monkeypatch.setattr(policy, "next_q_values", next_q_values)
+    data = model.replay_buffer.sample(8)
+    with th.no_grad():
+        if policy.actor_state_size:
+            history = th.cat([data.observations[:, :1], data.next_observations], dim=1)
+            logits, _ = policy.actor_logits(history, data.states.actor, target=True)
+            expected = policy._agent_order(logits)[:, 1:]
+        else:  # one step at a time, each from o_{t+1} alone
+            steps = [
+                policy._agent_order(policy.actor_logits(step, data.states.actor, target=True)[0])
+                for step in data.next_observations.split(1, dim=1)
+            ]
+            expected = th.cat(steps, dim=1)
+    model._update(data)
+    th.testing.assert_close(seen["next_actions"], expected)
+
+
 def test_targets_follow_by_polyak_averaging():
     model = filled_model("lstm", terminate=False)
     policy, tau = model.policy, model.tau

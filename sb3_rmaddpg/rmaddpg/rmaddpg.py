@@ -196,10 +196,14 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             return (values * mask).sum(dim=(1, 2)) / n_valid
 
         with th.no_grad():
-            # The target actors see the real observations o_0, ..., o_T; a'_{t+1} is their action at o_{t+1}.
-            target_obs = th.cat([obs[:, :1], data.next_observations], dim=1)
+            # a'_{t+1} is the target actors' action at o_{t+1}. Recurrent target actors are unrolled over the
+            # real observations o_0, ..., o_T; memoryless ones need only o_1, ..., o_T (half the work on
+            # single transitions).
+            target_obs, steps = data.next_observations, data.next_observations.shape[1]
+            if policy.actor_state_size:
+                target_obs = th.cat([obs[:, :1], target_obs], dim=1)
             target_logits, _ = policy.actor_logits(target_obs, data.states.actor, target=True)
-            next_actions = policy.soft_actions(target_logits)[:, 1:]
+            next_actions = policy.soft_actions(target_logits)[:, -steps:]
             # The target critic's history is the replayed one; only the step to o_{t+1} takes a'_{t+1}.
             next_q = policy.next_q_values(
                 obs, actions, data.next_observations, next_actions, data.states.critic
