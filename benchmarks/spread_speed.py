@@ -9,6 +9,8 @@ mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one upd
   virtual environment (``AGILERL_PYTHON``, default ``/tmp/agvenv/bin/python``;
   :mod:`benchmarks.agilerl_maddpg`); without it its rows say ``skipped: AgileRL not installed``. Ours at 8
   envs is measured with SB3's ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
+  AgileRL's process runs with as many torch threads as this one (``train_speed --threads``); before
+  2026-12-20 it kept its own default of one thread whatever ours had.
 * **Returns.** ``--returns``: 300k training steps per seed for ours and AgileRL, the mean per-agent return
   of the last 100 training episodes and of 20 evaluation episodes on fixed seeds. Each (runner, seed)
   is written to ``results/spread_returns/<runner>_seed<seed>.json`` when it ends and skipped when present, so
@@ -26,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch as th
 from mpe2 import simple_spread_v4
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -160,13 +163,16 @@ def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float
 
 
 def _window(runner: str, n_envs: int, mode: str, steps: int, warmup: int, seed: int) -> dict[str, Any]:
+    """One timed window; AgileRL's process gets as many torch threads as this one has."""
     acting = mode == "acting"
     warmup = min(warmup, 200) if acting else warmup  # acting only needs no stored steps to learn from
     if runner == "raw_env":
-        return raw_env_speed(steps, n_envs, seed)
-    if runner == "agilerl":
-        return run_agilerl(steps, seed, n_envs, warmup, acting_only=acting)
-    return run_ours(steps, seed, n_envs, warmup, acting, subprocess_envs=runner == "ours_subproc")[0]
+        record = raw_env_speed(steps, n_envs, seed)
+    elif runner == "agilerl":
+        record = run_agilerl(steps, seed, n_envs, warmup, acting_only=acting, threads=th.get_num_threads())
+    else:
+        record = run_ours(steps, seed, n_envs, warmup, acting, subprocess_envs=runner == "ours_subproc")[0]
+    return record | {"torch_threads": th.get_num_threads()}
 
 
 def bench_speed(
