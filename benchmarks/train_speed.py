@@ -206,20 +206,27 @@ def bench_arrival_acting(n_envs_list: list[int], vector_steps: int, rounds: int)
 
 
 def plot(results: dict[str, Any], path: Path) -> None:
-    """Arrival steps per second split by where the time went; simple_spread runners side by side."""
-    fig, axes = plt.subplots(1, 3, figsize=(17, 4.8), gridspec_kw={"width_ratios": [4, 3, 3]})
+    """Arrival steps per second split by where the time went; simple_spread runners side by side. A
+    JSON without arrival results (``--parts simple_spread`` to its own ``--output``) gets no arrival panel."""
+    arrival = results.get("arrival", [])
+    fig, axes = plt.subplots(
+        1, 3, figsize=(17, 4.8), gridspec_kw={"width_ratios": [4 if arrival else 0.01, 3, 3]}
+    )
     colours = {"env": "tab:green", "other": "tab:orange", "update": "tab:blue"}
-    for x, r in enumerate(results.get("arrival", [])):
+    for x, r in enumerate(arrival):
         bottom = 0.0
         for part, colour in colours.items():
             height = r["steps_per_s"] * r[f"{part}_fraction"]
             axes[0].bar(x, height, bottom=bottom, color=colour, label=part if x == 0 else None)
             bottom += height
         axes[0].text(x, bottom, f"{r['steps_per_s']:.0f}", ha="center", va="bottom")
-    labels = [f"{r['policy'][:-6]}\nn_envs={r['n_envs']}" for r in results.get("arrival", [])]
-    axes[0].set_xticks(range(len(labels)), labels)
-    axes[0].set(ylabel="env steps / s (median)", title="Arrival task, with updates")
-    axes[0].legend(title="time share")
+    if arrival:
+        labels = [f"{r['policy'][:-6]}\nn_envs={r['n_envs']}" for r in arrival]
+        axes[0].set_xticks(range(len(labels)), labels)
+        axes[0].set(ylabel="env steps / s (median)", title="Arrival task, with updates")
+        axes[0].legend(title="time share")
+    else:
+        axes[0].set_axis_off()
     spread = results.get("simple_spread")
     if spread:
         runners = [("raw_env", "random", "raw env"), ("ours", None, "ours"), ("agilerl", None, "AgileRL")]
@@ -242,7 +249,9 @@ def plot(results: dict[str, Any], path: Path) -> None:
                 + ", ".join(f"{r['fraction_of_raw_env']:.0%}" for r in ratios if r)
             )
             ax.set(
-                ylabel="env steps / s (median)", title=f"simple_spread_v4, {n_envs} env{'s' * (n_envs > 1)}"
+                ylabel="env steps / s (median)",
+                title=f"simple_spread_v4, {n_envs} env{'s' * (n_envs > 1)}, "
+                f"{spread.get('torch_threads', '?')} torch thread(s) each",
             )
             ax.legend()
     machine = results["machine"]
