@@ -164,15 +164,15 @@ def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> dict[str, float
 
 def _window(runner: str, n_envs: int, mode: str, steps: int, warmup: int, seed: int) -> dict[str, Any]:
     """One timed window; AgileRL's process gets as many torch threads as this one has."""
-    acting = mode == "acting"
+    acting, threads = mode == "acting", th.get_num_threads()
     warmup = min(warmup, 200) if acting else warmup  # acting only needs no stored steps to learn from
     if runner == "raw_env":
         record = raw_env_speed(steps, n_envs, seed)
     elif runner == "agilerl":
-        record = run_agilerl(steps, seed, n_envs, warmup, acting_only=acting, threads=th.get_num_threads())
+        record = run_agilerl(steps, seed, n_envs, warmup, acting_only=acting, threads=threads)
     else:
         record = run_ours(steps, seed, n_envs, warmup, acting, subprocess_envs=runner == "ours_subproc")[0]
-    return record | {"torch_threads": th.get_num_threads()}
+    return record | {"torch_threads": threads}
 
 
 def bench_speed(

@@ -209,8 +209,9 @@ def plot(results: dict[str, Any], path: Path) -> None:
     """Arrival steps per second split by where the time went; simple_spread runners side by side. A
     JSON without arrival results (``--parts simple_spread`` to its own ``--output``) gets no arrival panel."""
     arrival = results.get("arrival", [])
+    widths = [4, 3, 3] if arrival else [3, 3]
     fig, axes = plt.subplots(
-        1, 3, figsize=(17, 4.8), gridspec_kw={"width_ratios": [4 if arrival else 0.01, 3, 3]}
+        1, len(widths), figsize=(1.7 * sum(widths), 4.8), gridspec_kw={"width_ratios": widths}
     )
     colours = {"env": "tab:green", "other": "tab:orange", "update": "tab:blue"}
     for x, r in enumerate(arrival):
@@ -225,12 +226,10 @@ def plot(results: dict[str, Any], path: Path) -> None:
         axes[0].set_xticks(range(len(labels)), labels)
         axes[0].set(ylabel="env steps / s (median)", title="Arrival task, with updates")
         axes[0].legend(title="time share")
-    else:
-        axes[0].set_axis_off()
     spread = results.get("simple_spread")
     if spread:
         runners = [("raw_env", "random", "raw env"), ("ours", None, "ours"), ("agilerl", None, "AgileRL")]
-        for ax, n_envs in zip(axes[1:], (1, 8)):
+        for ax, n_envs in zip(axes[-2:], (1, 8)):
             for x, mode in enumerate(("acting", "updates")):
                 for j, (runner, fixed, label) in enumerate(runners):
                     best = spread["summary"].get(f"{n_envs}/{mode}", {}).get("ours", "ours")

@@ -61,16 +61,17 @@ def our_processes(marker: str) -> list[int]:
     return pids
 
 
-@contextlib.contextmanager
-def own_token(directory: str) -> Iterator[None]:
-    """A Ray token file of its own in ``directory`` for this process and the processes it starts, so that
-    a test never reads or writes the user's ``~/.ray/auth_token``. Ray 2.61 authenticates with a token that
-    ``ray start`` does not create: on a fresh machine the fixture's client found none (or raced the
+@pytest.fixture
+def ray_token(tmp_path: Path) -> Iterator[None]:
+    """A Ray token file of the test's own for this process and the processes it starts, so that a test
+    never reads or writes the user's ``~/.ray/auth_token``. Ray 2.61 authenticates with a token that
+    ``ray start`` does not create: on a fresh machine the cluster fixture's client found none (or raced the
     embedded Ray test, which wrote one there). Ray's C++ loader caches the token it found first, so the
     cache is dropped on the way in and out (as Ray's own tests do)."""
+    pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
     from ray._raylet import AuthenticationTokenLoader
 
-    token = Path(directory) / "auth_token"
+    token = tmp_path / "ray_auth_token"
     token.write_text(secrets.token_hex(32))
     token.chmod(0o600)
     saved = {var: os.environ.pop(var, None) for var in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")}
@@ -85,17 +86,15 @@ def own_token(directory: str) -> Iterator[None]:
 
 
 @pytest.fixture
-def cluster() -> Iterator[str]:
+def cluster(ray_token: None) -> Iterator[str]:
     """A head (1 CPU) and a worker node (1 CPU) on this machine, each ``ray start --block`` in a process
     group of its own; afterwards, even on failure, both groups are killed, then any process still naming
     the cluster's temp dir, and the dir is deleted. The nodes, their workers and this process share a
-    token of the cluster's own (:func:`own_token`). :return: the head's address"""
+    token of the test's own (:func:`ray_token`). :return: the head's address"""
     ray = pytest.importorskip(
         "ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'"
     )
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # short: Ray's socket paths must fit in 107 bytes
-    stack = contextlib.ExitStack()
-    stack.enter_context(own_token(temp))
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     common = ["--node-ip-address", IP, "--num-cpus", "1", "--num-gpus", "0", "--block"]
     common += ["--object-store-memory", str(100 * 2**20), "--dashboard-agent-listen-port", "0"]
@@ -144,7 +143,6 @@ def cluster() -> Iterator[str]:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(temp, ignore_errors=True)
-        stack.close()
 
 
 def killed_after_first_chunk(spec: RunSpec, root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -264,15 +262,13 @@ def two_workers_tune_as_the_local_path(cluster: str, tmp_path: Path) -> None:
 
 @pytest.mark.cluster
 def test_the_paper_command_on_a_ray_started_inside_it(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+    ray_token: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     """``--ray`` without an address: the command starts Ray with ``--jobs`` CPUs on loopback only, trains,
     reports as without Ray, and leaves no Ray process behind."""
     pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
     monkeypatch.setenv("RAY_TMPDIR", temp)  # its sessions here, not in /tmp/ray
-    stack = contextlib.ExitStack()
-    stack.enter_context(own_token(temp))
     node_ips: list[str] = []
     embedded = ray_cluster.connect
 
@@ -291,7 +287,6 @@ def test_the_paper_command_on_a_ray_started_inside_it(
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(temp, ignore_errors=True)
-        stack.close()
     assert node_ips and all(ip.startswith("127.") for ip in node_ips), node_ips
     out = capsys.readouterr().out
     assert "Ray: 1 run(s) at once on 1 node(s)" in out and "1/1 done, 0 running" in out
