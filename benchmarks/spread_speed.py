@@ -204,21 +204,7 @@ def bench_speed(
                 f"round {i} {runner:12s} n_envs={n_envs} {mode:8s}: {record['steps_per_s']:7.1f} steps/s",
                 flush=True,
             )
-    summary: dict[str, Any] = {}
-    for key, records in runs.items():
-        summary[key] = {"steps_per_s": statistics.median(r["steps_per_s"] for r in records)}
-    for n_envs in steps:
-        raw = [r["steps_per_s"] for r in runs[f"raw_env/{n_envs}/random"]]
-        for mode in modes:
-            candidates = [r for r in ("ours", "ours_subproc") if f"{r}/{n_envs}/{mode}" in runs]
-            best = max(candidates, key=lambda r: summary[f"{r}/{n_envs}/{mode}"]["steps_per_s"])
-            ours = [r["steps_per_s"] for r in runs[f"{best}/{n_envs}/{mode}"]]
-            entry = {"ours": best, "fraction_of_raw_env": statistics.median(o / w for o, w in zip(ours, raw))}
-            if not missing:
-                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/{mode}"]]
-                entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
-                entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
-            summary[f"{n_envs}/{mode}"] = entry
+    summary = summarise_speed(runs, list(steps), modes, with_agilerl=not missing)
     versions = [r.get("agilerl_version") for r in runs.get("agilerl/1/updates", [])]
     return {
         "agilerl_version": versions[0] if versions else None,
@@ -229,6 +215,46 @@ def bench_speed(
         "runs": runs,
         "summary": summary,
     }
+
+
+def summarise_speed(
+    runs: dict[str, list[dict[str, Any]]], n_envs_list: list[int], modes: tuple[str, ...], with_agilerl: bool
+) -> dict[str, Any]:
+    """Medians of every runner's windows, and per (envs, mode) the medians of per-round ratios of our faster
+    runner to the raw env and to AgileRL.
+
+    With both modes measured, the updates' entry also says what an update costs per env step (that
+    runner's windows with updates less its windows acting only, round by round) and the *ceiling*: the
+    speed of a loop that costs nothing but the raw env's step and that update, as a fraction of the raw env
+    and over AgileRL. It says which targets no cut of the loop's own overhead can reach.
+    """
+    summary: dict[str, Any] = {
+        key: {"steps_per_s": statistics.median(r["steps_per_s"] for r in records)}
+        for key, records in runs.items()
+    }
+    for n_envs in n_envs_list:
+        raw = [r["steps_per_s"] for r in runs[f"raw_env/{n_envs}/random"]]
+        for mode in modes:
+            candidates = [r for r in ("ours", "ours_subproc") if f"{r}/{n_envs}/{mode}" in runs]
+            best = max(candidates, key=lambda r: summary[f"{r}/{n_envs}/{mode}"]["steps_per_s"])
+            ours = [r["steps_per_s"] for r in runs[f"{best}/{n_envs}/{mode}"]]
+            entry = {"ours": best, "fraction_of_raw_env": statistics.median(o / w for o, w in zip(ours, raw))}
+            if with_agilerl:
+                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/{mode}"]]
+                entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
+                entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
+            summary[f"{n_envs}/{mode}"] = entry
+        if {"acting", "updates"} <= set(modes):
+            entry = summary[f"{n_envs}/updates"]
+            updates, acting = (runs[f"{entry['ours']}/{n_envs}/{mode}"] for mode in ("updates", "acting"))
+            update_s = [1 / u["steps_per_s"] - 1 / a["steps_per_s"] for u, a in zip(updates, acting)]
+            ceiling = [1 / (1 / w + u) for w, u in zip(raw, update_s)]
+            entry["update_us_per_step"] = 1e6 * statistics.median(update_s)
+            entry["ceiling_fraction_of_raw_env"] = statistics.median(c / w for c, w in zip(ceiling, raw))
+            if with_agilerl:
+                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/updates"]]
+                entry["ceiling_over_agilerl"] = statistics.median(c / t for c, t in zip(ceiling, theirs))
+    return summary
 
 
 def run_returns(steps: int, seeds: list[int], runners: list[str], eval_episodes: int, out: Path) -> None:

@@ -81,6 +81,11 @@ def _spread_rows(spread: dict[str, Any]) -> list[list[str]]:
                     f"{theirs:,.0f}" if theirs else spread["agilerl"],
                     f"{entry['over_agilerl']:.2f}x" if "over_agilerl" in entry else "",
                     f"{entry['fraction_of_raw_env']:.0%}",
+                    (
+                        f"{entry['ceiling_fraction_of_raw_env']:.0%} / {entry['ceiling_over_agilerl']:.2f}x"
+                        if "ceiling_over_agilerl" in entry
+                        else ""
+                    ),
                 ]
             )
     return rows
@@ -95,9 +100,12 @@ def train_speed_text(data: dict[str, Any]) -> str:
             "mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one update per 100 "
             f"env steps), medians of {spread['rounds']} alternating rounds (load average "
             f"{spread['load_average_1min'][0]:.1f} to {spread['load_average_1min'][1]:.1f}); ratios are "
-            f"medians of per-round ratios; AgileRL {spread.get('agilerl_version') or spread['agilerl']}:",
+            f"medians of per-round ratios; AgileRL {spread.get('agilerl_version') or spread['agilerl']}. The "
+            "ceiling is a loop that costs only the raw env's step and our update (our windows with updates "
+            "less those acting only): the most any cut of our own loop could reach, as a fraction of the raw "
+            "env and over AgileRL:",
             list_table(
-                ["envs", "mode", "raw env", "ours", "AgileRL", "ours / AgileRL", "ours / raw env"],
+                ["envs", "mode", "raw env", "ours", "AgileRL", "ours / AgileRL", "ours / raw env", "ceiling"],
                 _spread_rows(spread),
             ),
         ]
