@@ -17,12 +17,14 @@ from benchmarks.paper.experiments import (
     DEFAULT_SETTINGS,
     EXPERIMENTS,
     QUICK_SETTINGS,
+    Config,
     RunSpec,
     Settings,
     make_env,
     make_model,
 )
 from benchmarks.paper.plots import report_directory, write_report
+from benchmarks.paper.tables import return_table
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
@@ -203,3 +205,43 @@ def test_a_report_under_other_settings_never_overwrites_the_roots(tmp_path):
     assert "## decisive" in report and "## observability" not in report and "## authors-bug" not in report
     home = write_report(root, Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original"}), 1).read_text()
     assert f"[reports/{DECISIVE_SETTINGS.tag}/results.md](reports/{DECISIVE_SETTINGS.tag}/results.md)" in home
+
+
+def test_each_number_of_agents_is_compared_with_its_own_references(tmp_path):
+    """Returns grow several-fold from 2 to 4 agents, so a learner's paired difference must be taken to the
+    straight-to-goal team of its own number of agents, and each group gets its own reference rows."""
+    settings = Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original", "eval_episodes": 4})
+    configs = [Config("maddpg", "partial", 20, n_agents=n) for n in (3, 4)]
+    rows = []
+    for config, offset in zip(configs, (10.0, -20.0)):
+        n = config.n_agents
+        straight = -100.0 * n + np.arange(4.0)
+        team = {
+            "return": straight,
+            "sq_dist": np.ones(4),
+            "diff2": np.ones(4),
+            "agent_dist": np.ones((4, n)),
+            "messages_sent": np.zeros(4),
+        }
+        labels = ("straight to the goal (scripted, partial)", "random team")
+        np.savez(
+            tmp_path / f"references-original-n{n}-e4.npz",
+            **{f"{label}|{key}": values for label in labels for key, values in team.items()},
+        )
+        directory = config.run(0).directory(tmp_path, settings)
+        directory.mkdir(parents=True)
+        (directory / "result.json").write_text("{}")
+        np.savez(directory / "eval-returns.npz", greedy=straight + offset)
+        rows.append(
+            {"config_key": config.key, "run.seed": 0, "greedy_return": float(np.mean(straight + offset))}
+        )
+    table = return_table(configs, pd.DataFrame(rows), tmp_path, settings, cells_per_step=1).splitlines()
+    learners = [line for line in table if line.startswith("| partial, maddpg")]
+    assert "3 agents | 1 (0) | -288.5 | +10.0 ± 0.0 |" in learners[0]
+    assert "4 agents | 1 (0) | -418.5 | -20.0 ± 0.0 |" in learners[1]
+    straight_rows = [line for line in table if line.startswith("| *straight to the goal")]
+    assert [row.split(" | ")[0] for row in straight_rows] == [
+        "| *straight to the goal (scripted, partial), 3 agents*",
+        "| *straight to the goal (scripted, partial), 4 agents*",
+    ]
+    assert table.index(straight_rows[0]) < table.index(learners[1])  # each group ends with its references

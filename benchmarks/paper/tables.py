@@ -109,13 +109,15 @@ def learner_row(config: Config, runs: pd.DataFrame, directories: list[Path], str
     return "| " + " | ".join(cells) + " |"
 
 
-def reference_rows(references: dict[str, dict[str, np.ndarray]], straight: np.ndarray) -> list[str]:
-    lines = []
+def reference_rows(
+    references: dict[str, dict[str, np.ndarray]], straight: np.ndarray, n_agents: int = 2
+) -> list[str]:
+    lines, suffix = [], "" if n_agents == 2 else f", {n_agents} agents"
     for label, arrays in references.items():
         means = summary({"greedy": arrays})
         mean, error = paired_difference(arrays["return"], straight)
         lines.append(
-            f"| *{label}* | - | {means['greedy_return']:.1f} | {mean:+.1f} ± {error:.1f} | - "
+            f"| *{label}{suffix}* | - | {means['greedy_return']:.1f} | {mean:+.1f} ± {error:.1f} | - "
             f"| {means['greedy_sq_dist']:.3f} | {means['greedy_diff2']:.3f} "
             f"| {means['greedy_agent0_dist']:.3f} | {means['greedy_agent1_dist']:.3f} "
             f"| {means['greedy_messages_sent']:.1f} | - |"
@@ -134,19 +136,23 @@ def bound_rows(bounds: dict[str, float], cells_per_step: int) -> list[str]:
 def return_table(
     configs: list[Config], results: pd.DataFrame, root: Path, settings: Settings, cells_per_step: int
 ) -> str:
-    """The Markdown table of ``configs``' finished runs, then reference teams and (2 agents) the bounds."""
-    n_agents = configs[0].n_agents if configs else 2
-    references = reference_runs(settings, root, n_agents)
-    straight = references["straight to the goal (scripted, partial)"]["return"]
+    """The Markdown table of ``configs``' finished runs, then reference teams and (2 agents) the bounds.
+
+    Configurations are grouped by their number of agents, each group compared with (and followed by) the
+    reference teams of its own number of agents: their returns differ several-fold between 2, 3 and 4.
+    """
     lines = [COLUMNS, "|" + "---|" * 11]
-    for config in configs:
-        runs = results[results["config_key"] == config.key] if len(results) else results
-        if "result_format" in runs:
-            runs = runs[runs["result_format"] == 2]
-        lines.append(learner_row(config, runs, config.finished(root, settings), straight))
-    lines += reference_rows(references, straight)
-    if n_agents == 2:
-        lines += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
+    for n_agents in dict.fromkeys(config.n_agents for config in configs) or [2]:
+        references = reference_runs(settings, root, n_agents)
+        straight = references["straight to the goal (scripted, partial)"]["return"]
+        for config in (c for c in configs if c.n_agents == n_agents):
+            runs = results[results["config_key"] == config.key] if len(results) else results
+            if "result_format" in runs:
+                runs = runs[runs["result_format"] == 2]
+            lines.append(learner_row(config, runs, config.finished(root, settings), straight))
+        lines += reference_rows(references, straight, n_agents)
+        if n_agents == 2:
+            lines += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
     return "\n".join(lines)
 
 
