@@ -54,7 +54,14 @@ def config_label(config: Config, experiment: str) -> str:
         return f"{label}, {config.comm_budget} messages"
     if experiment == "buffer":
         return f"{label}, buffer: {config.buffer}"
-    return label
+    return label if config.n_agents == 2 else f"{label}, {config.n_agents} agents"
+
+
+def line_style(config: Config, experiment: str) -> str:
+    """Dashed for the second variant of a pair of curves in one colour: without the authors' bug, or with
+    the larger team."""
+    second = not config.authors_bug if experiment == "authors-bug" else config.n_agents > 3
+    return "--" if second else "-"
 
 
 def load_results(root: Path, settings: Settings) -> pd.DataFrame:
@@ -79,7 +86,7 @@ def load_curves(root: Path, settings: Settings, configs: Sequence[Config]) -> pd
 def draw_band(ax: Axes, curves: pd.DataFrame, measure: str, label: str, colour: str) -> None:
     """Mean over seeds and a one-std band; every seed logs at the same episode counts."""
     stats = curves.groupby("episodes")[measure].agg(["mean", "std", "count"]).fillna({"std": 0.0})
-    ax.plot(stats.index, stats["mean"], color=colour, label=f"{label} (n={stats['count'].max()})")
+    ax.plot(stats.index, stats["mean"], color=colour, label=f"{label} ({stats['count'].max()} seeds)")
     ax.fill_between(
         stats.index, stats["mean"] - stats["std"], stats["mean"] + stats["std"], color=colour, alpha=0.2
     )
@@ -228,7 +235,8 @@ UNIT_PANELS = (
 
 def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
     """The paper's layout (a row per observation setting, distance then difference) in the authors' units
-    (-Σd², -2|Δd| per step, as their figures) beside ours; the authors' bug solid, without it dashed."""
+    (-Σd², -2|Δd| per step, as their figures) beside ours; the authors' bug solid, without it dashed (and
+    3 agents solid, 4 dashed)."""
     configs = EXPERIMENTS[experiment]
     rows = [o for o in ("partial", "full") if any(c.observability == o for c in configs)]
     fig, axes = plt.subplots(len(rows), 4, figsize=(22, 4.5 * len(rows)), squeeze=False)
@@ -242,13 +250,12 @@ def plot_units(experiment: str, curves: pd.DataFrame, path: Path) -> None:
                 stats = (sign * selected[key]).groupby(selected["episodes"]).agg(["mean", "std", "count"])
                 label = config_label(config, "buffer" if config.buffer != "episodes" else experiment)
                 label += ", authors' bug" if config.authors_bug else ""
-                style = "-" if config.authors_bug or experiment != "authors-bug" else "--"
                 ax.plot(
                     stats.index,
                     stats["mean"],
-                    style,
+                    line_style(config, experiment),
                     color=colour,
-                    label=f"{label} (n={stats['count'].max()})",
+                    label=f"{label} ({stats['count'].max()} seeds)",
                 )
                 ax.fill_between(
                     stats.index,
