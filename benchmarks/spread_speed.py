@@ -233,27 +233,28 @@ def summarise_speed(
         for key, records in runs.items()
     }
     for n_envs in n_envs_list:
-        raw = [r["steps_per_s"] for r in runs[f"raw_env/{n_envs}/random"]]
+
+        def rates(runner: str, mode: str, n_envs: int = n_envs) -> list[float]:
+            return [r["steps_per_s"] for r in runs[f"{runner}/{n_envs}/{mode}"]]
+
+        raw = rates("raw_env", "random")
         for mode in modes:
             candidates = [r for r in ("ours", "ours_subproc") if f"{r}/{n_envs}/{mode}" in runs]
             best = max(candidates, key=lambda r: summary[f"{r}/{n_envs}/{mode}"]["steps_per_s"])
-            ours = [r["steps_per_s"] for r in runs[f"{best}/{n_envs}/{mode}"]]
+            ours = rates(best, mode)
             entry = {"ours": best, "fraction_of_raw_env": statistics.median(o / w for o, w in zip(ours, raw))}
+            theirs = rates("agilerl", mode) if with_agilerl else []
             if with_agilerl:
-                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/{mode}"]]
                 entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
                 entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
+            if mode == "updates" and "acting" in modes:
+                update_s = [1 / u - 1 / a for u, a in zip(ours, rates(best, "acting"))]
+                ceiling = [1 / (1 / w + u) for w, u in zip(raw, update_s)]
+                entry["update_us_per_step"] = 1e6 * statistics.median(update_s)
+                entry["ceiling_fraction_of_raw_env"] = statistics.median(c / w for c, w in zip(ceiling, raw))
+                if with_agilerl:
+                    entry["ceiling_over_agilerl"] = statistics.median(c / t for c, t in zip(ceiling, theirs))
             summary[f"{n_envs}/{mode}"] = entry
-        if {"acting", "updates"} <= set(modes):
-            entry = summary[f"{n_envs}/updates"]
-            updates, acting = (runs[f"{entry['ours']}/{n_envs}/{mode}"] for mode in ("updates", "acting"))
-            update_s = [1 / u["steps_per_s"] - 1 / a["steps_per_s"] for u, a in zip(updates, acting)]
-            ceiling = [1 / (1 / w + u) for w, u in zip(raw, update_s)]
-            entry["update_us_per_step"] = 1e6 * statistics.median(update_s)
-            entry["ceiling_fraction_of_raw_env"] = statistics.median(c / w for c, w in zip(ceiling, raw))
-            if with_agilerl:
-                theirs = [r["steps_per_s"] for r in runs[f"agilerl/{n_envs}/updates"]]
-                entry["ceiling_over_agilerl"] = statistics.median(c / t for c, t in zip(ceiling, theirs))
     return summary
 
 
