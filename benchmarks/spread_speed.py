@@ -232,23 +232,23 @@ def summarise_speed(
         key: {"steps_per_s": statistics.median(r["steps_per_s"] for r in records)}
         for key, records in runs.items()
     }
+
+    def rates(runner: str, n_envs: int, mode: str) -> list[float]:
+        return [r["steps_per_s"] for r in runs[f"{runner}/{n_envs}/{mode}"]]
+
     for n_envs in n_envs_list:
-
-        def rates(runner: str, mode: str, n_envs: int = n_envs) -> list[float]:
-            return [r["steps_per_s"] for r in runs[f"{runner}/{n_envs}/{mode}"]]
-
-        raw = rates("raw_env", "random")
+        raw = rates("raw_env", n_envs, "random")
         for mode in modes:
             candidates = [r for r in ("ours", "ours_subproc") if f"{r}/{n_envs}/{mode}" in runs]
             best = max(candidates, key=lambda r: summary[f"{r}/{n_envs}/{mode}"]["steps_per_s"])
-            ours = rates(best, mode)
+            ours = rates(best, n_envs, mode)
             entry = {"ours": best, "fraction_of_raw_env": statistics.median(o / w for o, w in zip(ours, raw))}
-            theirs = rates("agilerl", mode) if with_agilerl else []
+            theirs = rates("agilerl", n_envs, mode) if with_agilerl else []
             if with_agilerl:
                 entry["over_agilerl"] = statistics.median(o / t for o, t in zip(ours, theirs))
                 entry["agilerl_fraction_of_raw_env"] = statistics.median(t / w for t, w in zip(theirs, raw))
             if mode == "updates" and "acting" in modes:
-                update_s = [1 / u - 1 / a for u, a in zip(ours, rates(best, "acting"))]
+                update_s = [1 / u - 1 / a for u, a in zip(ours, rates(best, n_envs, "acting"))]
                 ceiling = [1 / (1 / w + u) for w, u in zip(raw, update_s)]
                 entry["update_us_per_step"] = 1e6 * statistics.median(update_s)
                 entry["ceiling_fraction_of_raw_env"] = statistics.median(c / w for c, w in zip(ceiling, raw))
