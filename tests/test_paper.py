@@ -245,3 +245,48 @@ def test_each_number_of_agents_is_compared_with_its_own_references(tmp_path):
         "| *straight to the goal (scripted, partial), 4 agents*",
     ]
     assert table.index(straight_rows[0]) < table.index(learners[1])  # each group ends with its references
+
+
+def test_recurrent_learners_are_compared_with_maddpg_over_seeds(tmp_path):
+    """Whether recurrence pays is a difference between learners whose error is the seed-to-seed spread:
+    each recurrent row's *vs MADDPG* is the difference of seed means ± sqrt(s²/n + s'²/n') against MADDPG
+    under the same condition (whatever the replay), and it is left empty with fewer than 2 seeds."""
+    settings = Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original", "eval_episodes": 4})
+    straight = -70.0 + np.arange(4.0)
+    team = {
+        "return": straight,
+        "sq_dist": np.ones(4),
+        "diff2": np.ones(4),
+        "agent_dist": np.ones((4, 2)),
+        "messages_sent": np.zeros(4),
+    }
+    labels = ("straight to the goal (scripted, partial)", "random team")
+    np.savez(
+        tmp_path / "references-original-n2-e4.npz",
+        **{f"{label}|{key}": values for label in labels for key, values in team.items()},
+    )
+    (tmp_path / "bounds.json").write_text(
+        json.dumps({"original-cells1": dict.fromkeys(("full", "memory", "memoryless", "straight"), 0.5)})
+    )
+    returns = {
+        Config("maddpg", "partial", 20): (-80.0, -76.0),
+        Config("critic", "partial", 20): (-70.0, -74.0),
+        Config("critic", "partial", 20, "single-stored"): (-72.0, -72.0),
+        Config("actor", "partial", 20): (-60.0,),
+    }
+    rows = []
+    for config, seeds in returns.items():
+        for seed, value in enumerate(seeds):
+            directory = config.run(seed).directory(tmp_path, settings)
+            directory.mkdir(parents=True)
+            (directory / "result.json").write_text("{}")
+            np.savez(directory / "eval-returns.npz", greedy=np.full(4, value))
+            rows.append({"config_key": config.key, "run.seed": seed, "greedy_return": value})
+    table = return_table(list(returns), pd.DataFrame(rows), tmp_path, settings, cells_per_step=1)
+    cells = {row.split(" | ")[0][2:]: row.split(" | ")[4] for row in table.splitlines()[2:6]}
+    assert cells == {
+        "partial, maddpg, 20 messages": "-",
+        "partial, critic, 20 messages": "+6.0 ± 2.8",  # sqrt(8 / 2 + 8 / 2)
+        "partial, critic, 20 messages, replay single-stored": "+6.0 ± 2.0",  # sqrt(0 + 8 / 2)
+        "partial, actor, 20 messages": "-",
+    }

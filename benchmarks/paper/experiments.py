@@ -251,9 +251,14 @@ EXPERIMENTS: dict[str, list[Config]] = {
 #: Experiments run with the authors' reward (their code's, not the paper's equation), and their settings
 #: where they are not :data:`DEFAULT_SETTINGS`.
 ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "n-agents")
-#: Experiments that exist for one reward only: issue 11's reruns compare with the paper-reward runs, so an
-#: original-reward report leaves them out (their configurations are also other experiments').
-EXPERIMENT_REWARDS = {"critic-fix": "paper", "action-encoding": "paper"}
+#: Experiments that exist for one reward only, which a report under the other leaves out (their
+#: configurations are also other experiments', whose runs it would show under their name): issue 11's
+#: reruns compare with the paper-reward runs, issue 13's are the authors' reward's.
+EXPERIMENT_REWARDS = {
+    "critic-fix": "paper",
+    "action-encoding": "paper",
+    **dict.fromkeys(ORIGINAL_REWARD_EXPERIMENTS, "original"),
+}
 EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS}
 #: The trained model whose episodes the examples figure shows (the paper's Figure 5: 50 messages).
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)

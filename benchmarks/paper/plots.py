@@ -301,12 +301,17 @@ def write_report(
         "",
         "Written by `python -m benchmarks.paper`; runs under "
         f"`{os.path.relpath(root / 'raw' / settings.tag, out)}/`. "
-        "Measures are costs (lower is better): *team distance* is the per-step sum "
-        "of the agents' distances to the goal and *difference* the per-step |d_0 - d_1|, each averaged over "
-        "an episode; the first three measure columns average the last 100 training episodes (the paper's "
-        "measure, exploring policy), the *greedy* columns 100 fresh evaluation episodes of the argmax "
-        "policy. "
-        "Mean ± std over seeds.",
+        "Tables that start with *greedy return* (runs evaluated on paired episodes) give each learner's "
+        f"return on the same {settings.eval_episodes} fixed episodes as every other learner and the "
+        "reference teams, greedy and sampled, mean ± std over seeds; *vs straight* is its paired "
+        "difference to walking straight to the goal ± the standard error over episodes, *vs MADDPG* the "
+        "difference to MADDPG under the same condition ± the standard error over seeds; then the greedy "
+        "policy's per-step Σd², 2|Δd| and distances (legend: `benchmarks/paper/tables.py`). The other "
+        "tables give costs (lower is better): *team distance* is the per-step sum of the agents' distances "
+        "to the goal and *difference* the per-step |d_0 - d_1|, each averaged over an episode; their first "
+        "three measure columns average the last 100 training episodes (the paper's measure, exploring "
+        "policy), the *greedy* columns 100 fresh evaluation episodes of the argmax policy; mean ± std over "
+        "seeds.",
         "",
         *(
             ["What these numbers do and do not show: FINDINGS.md, beside this file.", ""]

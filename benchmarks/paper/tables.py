@@ -3,12 +3,16 @@
 Every learner and every reference team is evaluated on the same paired episodes
 (:mod:`benchmarks.paper.evaluation`), so *vs straight* is the mean per-episode difference of the learner's
 greedy return (averaged over its seeds) and the straight team's, with its standard error over episodes;
-*return* is the mean ± std over seeds. Measures are per step: ``Σd²`` the sum of squared distances to the
-goal, ``2|Δd|`` twice the difference (their sum is the authors' reward's cost), ``d_i`` each agent's
-distance. The radial model's bounds (:mod:`benchmarks.paper.bounds`) are in its own units (its steps
-close distance faster than the env's), as ``-100 x`` per-step cost.
+*return* is the mean ± std over seeds. *vs MADDPG* asks whether recurrence pays: the difference of a
+recurrent learner's seed-mean greedy return and MADDPG's under the same condition, ± its standard error
+over seeds (sqrt(s²/n + s'²/n')), the spread that decides it, several times the paired errors. Measures
+are per step: ``Σd²`` the sum of squared distances to the goal, ``2|Δd|`` twice the difference (their
+sum is the authors' reward's cost), ``d_i`` each agent's distance. The radial model's bounds
+(:mod:`benchmarks.paper.bounds`) are in its own units (its steps close distance faster than the env's),
+as ``-100 x`` per-step cost.
 """
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -21,8 +25,8 @@ from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
 from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal, WaitForTeammate
 
 COLUMNS = (
-    "| configuration | seeds | greedy return | vs straight (paired) | sampled return | Σd² | 2\\|Δd\\| "
-    "| d_0 | d_1 | messages | train / run |"
+    "| configuration | seeds | greedy return | vs straight (paired) | vs MADDPG (seeds) | sampled return "
+    "| Σd² | 2\\|Δd\\| | d_0 | d_1 | messages | train / run |"
 )
 
 
@@ -85,9 +89,27 @@ def config_name(config: Config) -> str:
     return ", ".join(parts)
 
 
-def learner_row(config: Config, runs: pd.DataFrame, directories: list[Path], straight: np.ndarray) -> str:
+def finished_runs(results: pd.DataFrame, config: Config) -> pd.DataFrame:
+    """``config``'s rows of ``results`` that were evaluated on the paired episodes (result format 2)."""
+    runs = results[results["config_key"] == config.key] if len(results) else results
+    return runs[runs["result_format"] == 2] if "result_format" in runs else runs
+
+
+def seed_difference(runs: pd.DataFrame, peer: pd.DataFrame) -> str:
+    """Difference of the seed-mean greedy returns ± its standard error over seeds (2 seeds each at least)."""
+    if len(runs) < 2 or len(peer) < 2:
+        return "-"
+    ours, theirs = runs["greedy_return"], peer["greedy_return"]
+    error = np.sqrt(ours.var() / len(ours) + theirs.var() / len(theirs))
+    return f"{ours.mean() - theirs.mean():+.1f} ± {error:.1f}"
+
+
+def learner_row(
+    config: Config, runs: pd.DataFrame, peer: pd.DataFrame, directories: list[Path], straight: np.ndarray
+) -> str:
+    """One configuration's row; ``peer`` holds the MADDPG runs it is compared with (itself for MADDPG)."""
     if not len(runs):
-        return f"| {config_name(config)} | 0 | not run |||||||||"
+        return f"| {config_name(config)} | 0 | not run ||||||||||"
     returns = [
         np.load(d / "eval-returns.npz")["greedy"] for d in directories if (d / "eval-returns.npz").is_file()
     ]
@@ -101,6 +123,7 @@ def learner_row(config: Config, runs: pd.DataFrame, directories: list[Path], str
         f"{len(runs)} ({', '.join(str(seed) for seed in sorted(runs['run.seed']))})",
         mean_std(column("greedy_return"), digits=1),
         paired,
+        "-" if config.arch == "maddpg" else seed_difference(runs, peer),
         mean_std(column("sampled_return"), digits=1),
         *(mean_std(column(f"greedy_{key}")) for key in ("sq_dist", "diff2", "agent0_dist", "agent1_dist")),
         mean_std(column("greedy_messages_sent"), digits=1),
@@ -117,7 +140,7 @@ def reference_rows(
         means = summary({"greedy": arrays})
         mean, error = paired_difference(arrays["return"], straight)
         lines.append(
-            f"| *{label}{suffix}* | - | {means['greedy_return']:.1f} | {mean:+.1f} ± {error:.1f} | - "
+            f"| *{label}{suffix}* | - | {means['greedy_return']:.1f} | {mean:+.1f} ± {error:.1f} | - | - "
             f"| {means['greedy_sq_dist']:.3f} | {means['greedy_diff2']:.3f} "
             f"| {means['greedy_agent0_dist']:.3f} | {means['greedy_agent1_dist']:.3f} "
             f"| {means['greedy_messages_sent']:.1f} | - |"
@@ -128,7 +151,7 @@ def reference_rows(
 def bound_rows(bounds: dict[str, float], cells_per_step: int) -> list[str]:
     return [
         f"| *radial model ({cells_per_step} cells per step): {level}* | - | {-100 * bounds[level]:.1f} "
-        f"| {100 * (bounds['straight'] - bounds[level]):+.1f} (model) |||||||| "
+        f"| {100 * (bounds['straight'] - bounds[level]):+.1f} (model) ||||||||| "
         for level in LEVELS
     ]
 
@@ -141,15 +164,15 @@ def return_table(
     Configurations are grouped by their number of agents, each group compared with (and followed by) the
     reference teams of its own number of agents: their returns differ several-fold between 2, 3 and 4.
     """
-    lines = [COLUMNS, "|" + "---|" * 11]
+    lines = [COLUMNS, "|" + "---|" * 12]
     for n_agents in dict.fromkeys(config.n_agents for config in configs) or [2]:
         references = reference_runs(settings, root, n_agents)
         straight = references["straight to the goal (scripted, partial)"]["return"]
         for config in (c for c in configs if c.n_agents == n_agents):
-            runs = results[results["config_key"] == config.key] if len(results) else results
-            if "result_format" in runs:
-                runs = runs[runs["result_format"] == 2]
-            lines.append(learner_row(config, runs, config.finished(root, settings), straight))
+            # MADDPG's runs are the same whatever the replay, so its peer keeps only the condition.
+            peer = dataclasses.replace(config, arch="maddpg", buffer="episodes")
+            runs, peer_runs = finished_runs(results, config), finished_runs(results, peer)
+            lines.append(learner_row(config, runs, peer_runs, config.finished(root, settings), straight))
         lines += reference_rows(references, straight, n_agents)
         if n_agents == 2:
             lines += bound_rows(radial_bounds(settings.reward, root, cells_per_step), cells_per_step)
