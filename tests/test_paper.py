@@ -24,7 +24,7 @@ from benchmarks.paper.experiments import (
     make_model,
 )
 from benchmarks.paper.plots import report_directory, write_report
-from benchmarks.paper.tables import return_table
+from benchmarks.paper.tables import return_table, training_table
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
@@ -64,7 +64,8 @@ def test_quick_sweep_writes_results_and_resumes(tmp_path, capsys):
     assert "| partial, maddpg, 200 messages | 1 (0) |" in table
     assert "| partial, rmaddpg, 20 messages | 1 (0) |" in table
     assert "| *straight to the goal (scripted, partial)* | - |" in table
-    assert "No run finished under these settings." in table  # experiments not asked for are not invented
+    assert "| partial, rmaddpg, 0 messages | 0 | not run |" in table  # not run: not invented
+    assert "## authors-bug" not in table  # authors' reward only
 
     capsys.readouterr()
     main(args)
@@ -290,3 +291,23 @@ def test_recurrent_learners_are_compared_with_maddpg_over_seeds(tmp_path):
         "partial, critic, 20 messages, replay single-stored": "+6.0 ± 2.0",  # sqrt(0 + 8 / 2)
         "partial, actor, 20 messages": "-",
     }
+
+
+def test_training_table_reads_each_seeds_return_at_each_quarter():
+    """The plateau claim comes from this table: each seed's last logged training return at or before each
+    quarter of the run, averaged over the seeds the return table has (result format 2); configurations
+    without them are left out."""
+    configs = [Config("maddpg", "partial", 20), Config("critic", "partial", 20)]
+    curves = pd.DataFrame(
+        {
+            "config_key": configs[0].key,
+            "seed": ["seed0"] * 4 + ["seed1"] * 4 + ["seed2"] * 4,
+            "episodes": [100, 200, 300, 400] * 3,
+            "return": [-90.0, -80.0, -75.0, -74.0, -70.0, np.nan, -65.0, -64.0, *[0.0] * 4],
+        }
+    )
+    # Seed 2 is an older run (result format 1) that the return table leaves out.
+    results = pd.DataFrame({"config_key": configs[0].key, "run.seed": [0, 1, 2], "result_format": [2, 2, 1]})
+    table = training_table(configs, curves, results, episodes=400, marks=2).splitlines()
+    assert table[0] == "| training return at episode | seeds | 200 | 400 |"
+    assert table[2:] == ["| partial, maddpg, 20 messages | 2 | -75.0 ± 7.1 | -69.0 ± 7.1 |"]

@@ -28,7 +28,7 @@ from benchmarks.paper.experiments import (
     Config,
     Settings,
 )
-from benchmarks.paper.tables import return_table
+from benchmarks.paper.tables import return_table, training_table
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS, render_frame
 from sb3_rmaddpg.experiment import draw_episode, record_episode
@@ -39,6 +39,7 @@ CURVE_COLUMNS = {
     "rollout/team_dist": "team_dist",
     "rollout/team_diff": "team_diff",
     "rollout/sq_dist": "sq_dist",
+    "rollout/ep_rew_mean": "return",
 }
 #: Experiments drawn in the authors' units beside ours, with the return-first table.
 UNIT_EXPERIMENTS = ("authors-bug", "decisive", "n-agents")
@@ -358,6 +359,7 @@ def write_report(
         ours = results[results["config_key"].isin([c.key for c in configs])]
         if "result_format" in ours and (ours["result_format"] == 2).any():
             sections += [return_table(configs, results, root, settings, cells_per_step), ""]
+            sections += [training_table(configs, curves, results, settings.episodes), ""]
         else:
             sections += [results_table(experiment, results), ""]
     if out == root and (root / "examples.png").is_file():

@@ -179,6 +179,29 @@ def return_table(
     return "\n".join(lines)
 
 
+def training_table(
+    configs: list[Config], curves: pd.DataFrame, results: pd.DataFrame, episodes: int, marks: int = 4
+) -> str:
+    """Training return (last 100 episodes, exploring policy) at each ``1/marks`` of the run, mean ± std
+    over the seeds of the return table: where it stops rising, more of the same training will not change
+    the ranking."""
+    points = [episodes * (k + 1) // marks for k in range(marks)]
+    lines = [
+        "| training return at episode | seeds | " + " | ".join(f"{point:,}" for point in points) + " |",
+        "|" + "---|" * (marks + 2),
+    ]
+    for config in configs:
+        seeds = [f"seed{seed}" for seed in finished_runs(results, config)["run.seed"]]
+        own = curves[(curves["config_key"] == config.key) & curves["seed"].isin(seeds)]
+        own = own.dropna(subset=["return"])
+        if not len(own):
+            continue
+        at = [own[own["episodes"] <= point].groupby("seed")["return"].last() for point in points]
+        cells = [config_name(config), str(own["seed"].nunique()), *(mean_std(v, digits=1) for v in at)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def references_report(root: Path, settings: Settings, cells_per_step: int) -> Path:
     """``references.md``: the scripted and random teams with 2, 3 and 4 agents on the paired episodes, and
     the radial model's bounds (2 agents), under the settings' reward."""
