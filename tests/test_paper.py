@@ -208,6 +208,32 @@ def test_a_report_under_other_settings_never_overwrites_the_roots(tmp_path):
     assert f"[reports/{DECISIVE_SETTINGS.tag}/results.md](reports/{DECISIVE_SETTINGS.tag}/results.md)" in home
 
 
+def write_references(root: Path, n_agents: int, straight: np.ndarray) -> None:
+    """A cached reference-team evaluation whose straight and random teams return ``straight`` (one value
+    per paired episode), so a return table is built without playing them."""
+    episodes = len(straight)
+    team = {
+        "return": straight,
+        "sq_dist": np.ones(episodes),
+        "diff2": np.ones(episodes),
+        "agent_dist": np.ones((episodes, n_agents)),
+        "messages_sent": np.zeros(episodes),
+    }
+    labels = ("straight to the goal (scripted, partial)", "random team")
+    np.savez(
+        root / f"references-original-n{n_agents}-e{episodes}.npz",
+        **{f"{label}|{key}": values for label in labels for key, values in team.items()},
+    )
+
+
+def write_run(root: Path, settings: Settings, config: Config, seed: int, greedy: np.ndarray) -> None:
+    """A finished run of ``config`` whose paired greedy returns are ``greedy``."""
+    directory = config.run(seed).directory(root, settings)
+    directory.mkdir(parents=True)
+    (directory / "result.json").write_text("{}")
+    np.savez(directory / "eval-returns.npz", greedy=greedy)
+
+
 def test_each_number_of_agents_is_compared_with_its_own_references(tmp_path):
     """Returns grow several-fold from 2 to 4 agents, so a learner's paired difference must be taken to the
     straight-to-goal team of its own number of agents, and each group gets its own reference rows."""
@@ -217,22 +243,8 @@ def test_each_number_of_agents_is_compared_with_its_own_references(tmp_path):
     for config, offset in zip(configs, (10.0, -20.0)):
         n = config.n_agents
         straight = -100.0 * n + np.arange(4.0)
-        team = {
-            "return": straight,
-            "sq_dist": np.ones(4),
-            "diff2": np.ones(4),
-            "agent_dist": np.ones((4, n)),
-            "messages_sent": np.zeros(4),
-        }
-        labels = ("straight to the goal (scripted, partial)", "random team")
-        np.savez(
-            tmp_path / f"references-original-n{n}-e4.npz",
-            **{f"{label}|{key}": values for label in labels for key, values in team.items()},
-        )
-        directory = config.run(0).directory(tmp_path, settings)
-        directory.mkdir(parents=True)
-        (directory / "result.json").write_text("{}")
-        np.savez(directory / "eval-returns.npz", greedy=straight + offset)
+        write_references(tmp_path, n, straight)
+        write_run(tmp_path, settings, config, 0, straight + offset)
         rows.append(
             {"config_key": config.key, "run.seed": 0, "greedy_return": float(np.mean(straight + offset))}
         )
@@ -253,19 +265,7 @@ def test_recurrent_learners_are_compared_with_maddpg_over_seeds(tmp_path):
     each recurrent row's *vs MADDPG* is the difference of seed means ± sqrt(s²/n + s'²/n') against MADDPG
     under the same condition (whatever the replay), and it is left empty with fewer than 2 seeds."""
     settings = Settings(**{**DEFAULT_SETTINGS.__dict__, "reward": "original", "eval_episodes": 4})
-    straight = -70.0 + np.arange(4.0)
-    team = {
-        "return": straight,
-        "sq_dist": np.ones(4),
-        "diff2": np.ones(4),
-        "agent_dist": np.ones((4, 2)),
-        "messages_sent": np.zeros(4),
-    }
-    labels = ("straight to the goal (scripted, partial)", "random team")
-    np.savez(
-        tmp_path / "references-original-n2-e4.npz",
-        **{f"{label}|{key}": values for label in labels for key, values in team.items()},
-    )
+    write_references(tmp_path, 2, -70.0 + np.arange(4.0))
     (tmp_path / "bounds.json").write_text(
         json.dumps({"original-cells1": dict.fromkeys(("full", "memory", "memoryless", "straight"), 0.5)})
     )
@@ -278,10 +278,7 @@ def test_recurrent_learners_are_compared_with_maddpg_over_seeds(tmp_path):
     rows = []
     for config, seeds in returns.items():
         for seed, value in enumerate(seeds):
-            directory = config.run(seed).directory(tmp_path, settings)
-            directory.mkdir(parents=True)
-            (directory / "result.json").write_text("{}")
-            np.savez(directory / "eval-returns.npz", greedy=np.full(4, value))
+            write_run(tmp_path, settings, config, seed, np.full(4, value))
             rows.append({"config_key": config.key, "run.seed": seed, "greedy_return": value})
     table = return_table(list(returns), pd.DataFrame(rows), tmp_path, settings, cells_per_step=1)
     cells = {row.split(" | ")[0][2:]: row.split(" | ")[4] for row in table.splitlines()[2:6]}
