@@ -1,10 +1,14 @@
 """What each level of information is worth on arrival: a dynamic program on a 1-D radial model of the task.
 
 The model keeps of each agent only its distance to the goal, which one step changes by exactly
-``STEP_SIZE`` (toward, with the overshoot folded back, stay, or away), for the env's 100 steps; initial
-distances are independent draws of the distance between two uniform points of ``[-1, 1]^2`` (the env's
-starts). Distances live on a grid of ``cells_per_step`` cells per step, initial ones rounded to the nearest
-cell. Per-step team costs, averaged over the episode (the env's per-step reward, negated):
+``STEP_SIZE`` (toward, with the overshoot folded back, stay, or away), for the env's 100 steps. The two
+initial distances are those of the env's starts: both agents and the goal uniform in ``[-1, 1]^2``, so the
+distances share the goal and are correlated (a goal near a corner is far from both agents); the model
+keeps their joint distribution, exact given the goal and integrated over it. Distances live on a grid of
+``cells_per_step`` cells per step, initial ones rounded to the nearest cell. An agent's policy sees its
+own start (and the teammate's only with full information), so every occupancy below is conditional on
+the agent's start: ``(steps + 1, start cell, cell)``. Per-step team costs, averaged over the episode (the
+env's per-step reward, negated):
 
 * ``"paper"``: ``d_0 + d_1 + |d_0 - d_1| = 2 max(d_0, d_1)``;
 * ``"original"`` (the authors' code): ``d_0^2 + d_1^2 + 2 |d_0 - d_1|``.
@@ -38,13 +42,28 @@ LEVELS = ("full", "memory", "memoryless", "straight")
 TOWARD, STAY, AWAY = 0, 1, 2
 
 
-def square_distance_pdf(r: np.ndarray) -> np.ndarray:
-    """Density of the distance between two uniform points of the unit square (scaled by 2 for [-1, 1]^2)."""
-    r = np.asarray(r, dtype=float)
-    inner = 2 * r * (r * r - 4 * r + np.pi)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        outer = 2 * r * (4 * np.sqrt(r * r - 1) - (r * r + 2 - np.pi) - 4 * np.arccos(1 / r))
-    return np.where(r <= 1, inner, np.where(r <= np.sqrt(2), outer, 0.0))
+def quarter_disk_area(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Area of ``{0 <= x <= a, 0 <= y <= b, x^2 + y^2 <= r^2}`` (broadcast)."""
+    r = np.maximum(r, 1e-300)
+    far = np.minimum(a, r)
+    # Below x = sqrt(r^2 - b^2) the circle is above the rectangle, which caps the height at b.
+    capped = np.minimum(np.sqrt(np.maximum(r * r - b * b, 0.0)), far)
+
+    def under_arc(x: np.ndarray) -> np.ndarray:
+        return 0.5 * (x * np.sqrt(np.maximum(r * r - x * x, 0.0)) + r * r * np.arcsin(np.minimum(x / r, 1.0)))
+
+    return b * capped + under_arc(far) - under_arc(capped)
+
+
+def distance_cdf(goal_x: np.ndarray, goal_y: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """P(|p - g| <= r) for ``p`` uniform in ``[-1, 1]^2`` and the goal at ``(goal_x, goal_y)`` (broadcast)."""
+    sides = [
+        (1 - goal_x, 1 - goal_y),
+        (1 - goal_x, 1 + goal_y),
+        (1 + goal_x, 1 - goal_y),
+        (1 + goal_x, 1 + goal_y),
+    ]
+    return sum(quarter_disk_area(a, b, r) for a, b in sides) / 4
 
 
 @dataclass(frozen=True)
@@ -54,13 +73,16 @@ class RadialModel:
     :param reward: ``"paper"`` or ``"original"``
     :param cells_per_step: grid cells per step (the grid's resolution)
     :param steps: episode length
-    :param start_mass: probability of each starting cell (by default, the env's initial distances)
+    :param start_mass: probability of each pair of starting cells, as rows (or of each starting cell, the
+        two starts then independent); by default the env's initial distances
+    :param goal_nodes: Gauss-Legendre nodes per axis of the integral over the goal's position
     """
 
     reward: str = "original"
     cells_per_step: int = 8
     steps: int = 100
-    start_mass: tuple[float, ...] | None = None
+    start_mass: tuple | None = None
+    goal_nodes: int = 24
 
     @cached_property
     def n_cells(self) -> int:
@@ -77,18 +99,29 @@ class RadialModel:
         return np.arange(self.n_cells) * self.cell
 
     @cached_property
-    def start(self) -> np.ndarray:
-        """Probability of each starting cell: the density integrated over the cell (Simpson, 40 panels)."""
+    def joint(self) -> np.ndarray:
+        """``(n_cells, n_cells)``: probability of each pair of starting cells. Given the goal the two
+        distances are independent, so the joint is the goal-average of the outer product of the distance's
+        distributions (exact per goal; by symmetry the goal ranges over one quadrant)."""
+        mass = np.zeros((self.n_cells, self.n_cells))
         if self.start_mass is not None:
-            mass = np.zeros(self.n_cells)
-            mass[: len(self.start_mass)] = self.start_mass
+            given = np.asarray(self.start_mass, dtype=float)
+            given = np.outer(given, given) if given.ndim == 1 else given
+            mass[: len(given), : len(given)] = given
             return mass / mass.sum()
+        nodes, weights = np.polynomial.legendre.leggauss(self.goal_nodes)
+        nodes, weights = (nodes + 1) / 2, weights / 2
+        goal_x, goal_y = (axis.reshape(-1, 1) for axis in np.meshgrid(nodes, nodes))
         edges = np.clip((np.arange(self.n_cells + 1) - 0.5) * self.cell, 0, None)
-        nodes = edges[:-1, None] + (edges[1:] - edges[:-1])[:, None] * np.linspace(0, 1, 81)
-        density = square_distance_pdf(nodes / 2) / 2
-        weights = np.r_[1, np.tile([4, 2], 39), 4, 1] / 240
-        mass = (density * weights).sum(1) * (edges[1:] - edges[:-1])
+        per_goal = np.diff(distance_cdf(goal_x, goal_y, edges), axis=1)  # the last edge is past 2 sqrt(2)
+        goal_weight = np.outer(weights, weights).reshape(-1)
+        mass = np.einsum("g,gi,gj->ij", goal_weight, per_goal, per_goal)
         return mass / mass.sum()
+
+    @cached_property
+    def start(self) -> np.ndarray:
+        """Probability of each starting cell of one agent (the joint's marginal)."""
+        return self.joint.sum(1)
 
     @cached_property
     def moves(self) -> np.ndarray:
@@ -120,49 +153,81 @@ class RadialModel:
             ahead = self.cost + value
             best_second = np.min([ahead[:, self.moves[a]] for a in range(3)], axis=0)
             value = np.min([best_second[self.moves[a]] for a in range(3)], axis=0)
-        return float(self.start @ value @ self.start) / self.steps
+        return float((self.joint * value).sum()) / self.steps
+
+    def straight_paths(self) -> np.ndarray:
+        """``(steps + 1, n_cells)``: each start's cells when walking straight to the goal and staying."""
+        cells = np.arange(self.n_cells)
+        step = np.where(self.straight() > 0, self.moves[TOWARD], cells)
+        paths = [cells]
+        for _ in range(self.steps):
+            paths.append(step[paths[-1]])
+        return np.stack(paths)
+
+    def path_cost(self, first: np.ndarray, second: np.ndarray) -> float:
+        """Per-step cost of two deterministic agents, from their paths (one per start)."""
+        return (
+            sum(float((self.joint * self.cost[np.ix_(a, b)]).sum()) for a, b in zip(first[1:], second[1:]))
+            / self.steps
+        )
 
     def occupancy(self, paths: np.ndarray) -> np.ndarray:
-        """``(steps + 1, n_cells)``: where one agent is at each step, from its paths (one per start)."""
-        return np.stack([np.bincount(row, self.start, self.n_cells) for row in paths])
+        """``(steps + 1, n_cells, n_cells)``: where one agent is at each step given its start, from its
+        paths (one per start)."""
+        occupancy = np.zeros((len(paths), self.n_cells, self.n_cells))
+        steps, starts = np.indices(paths.shape)
+        occupancy[steps, starts, paths] = 1.0
+        return occupancy
 
     def memoryless_occupancy(self, toward: np.ndarray) -> np.ndarray:
         """Occupancy of a memoryless agent that steps toward the goal with probability ``toward[cell]`` and
-        else stays (a Markov chain on the cells)."""
-        occupancy = [self.start]
+        else stays (a Markov chain on the cells), from every start."""
+        transition = np.diag(1 - toward)
+        np.add.at(transition, (np.arange(self.n_cells), self.moves[TOWARD]), toward)
+        occupancy = [np.eye(self.n_cells)]
         for _ in range(self.steps):
-            mass = occupancy[-1]
-            occupancy.append(
-                np.bincount(self.moves[TOWARD], mass * toward, self.n_cells) + mass * (1 - toward)
-            )
+            occupancy.append(occupancy[-1] @ transition)
         return np.stack(occupancy)
 
+    def pressure(self, other: np.ndarray, agent: int) -> np.ndarray:
+        """``(steps + 1, n_cells, n_cells)``: the expected team cost, weighted by the start's probability,
+        of ``agent`` in each cell at each step given its start, against the other agent's occupancy."""
+        if agent == 0:
+            return self.joint @ other @ self.cost.T
+        return self.joint.T @ other @ self.cost
+
     def team_cost(self, first: np.ndarray, second: np.ndarray) -> float:
-        """Per-step cost of two agents with occupancies ``first`` and ``second`` (starts independent)."""
-        return float(np.einsum("ti,ij,tj->", first[1:], self.cost, second[1:])) / self.steps
+        """Per-step cost of two agents with (start-conditional) occupancies ``first`` and ``second``."""
+        return float((first[1:] * self.pressure(second, 0)[1:]).sum()) / self.steps
 
     def straight(self) -> np.ndarray:
         """Toward the goal wherever a step does not overshoot it by more than it closes (as probabilities)."""
         return (self.moves[TOWARD] < np.arange(self.n_cells)).astype(float)
 
-    def pressure(self, other: np.ndarray, agent: int) -> np.ndarray:
-        """``(steps + 1, n_cells)``: the expected team cost of ``agent`` in each cell at each step, against
-        the other agent's occupancy."""
-        return other @ (self.cost.T if agent == 0 else self.cost)
-
     def best_plan(self, pressure: np.ndarray) -> np.ndarray:
-        """Occupancy of the exact best open-loop plans from every cell against ``pressure`` (a deterministic
-        single-agent DP over step and cell)."""
-        value = np.zeros(self.n_cells)
+        """Occupancy of the exact best open-loop plans from every start against ``pressure`` (a
+        deterministic single-agent DP over step and cell, one per start)."""
+        value = np.zeros((self.n_cells, self.n_cells))
         choices = []
         for t in range(self.steps, 0, -1):
-            options = (pressure[t] + value)[self.moves]
-            choices.append(options.argmin(0))
-            value = options.min(0)
-        paths = [np.arange(self.n_cells)]
+            options = (pressure[t] + value)[:, self.moves]
+            choices.append(options.argmin(1))
+            value = options.min(1)
+        starts = np.arange(self.n_cells)
+        paths = [starts]
         for choice in reversed(choices):
-            paths.append(self.moves[choice[paths[-1]], paths[-1]])
+            paths.append(self.moves[choice[starts, paths[-1]], paths[-1]])
         return self.occupancy(np.stack(paths))
+
+    def memoryless_cost(self, toward: np.ndarray, pressure: np.ndarray) -> float:
+        """Expected cost against ``pressure`` of the memoryless policy ``toward``, backward over the steps
+        (each start's value kept apart, since the pressure depends on the start)."""
+        value = np.zeros((self.n_cells, self.n_cells))
+        ahead = self.moves[TOWARD]
+        for t in range(self.steps, 0, -1):
+            here = pressure[t] + value
+            value = here * (1 - toward) + here[:, ahead] * toward
+        return float(np.trace(value))
 
     def best_memoryless(self, pressure: np.ndarray, toward: np.ndarray) -> np.ndarray:
         """Coordinate descent, cell by cell, on the probability of stepping toward the goal (in quarters)
@@ -170,11 +235,7 @@ class RadialModel:
         teammate by moving slowly, which no deterministic policy of the distance can express."""
         toward = toward.copy()
         reachable = self.start > 0
-
-        def cost_of(candidate: np.ndarray) -> float:
-            return float((self.memoryless_occupancy(candidate)[1:] * pressure[1:]).sum())
-
-        best, improved = cost_of(toward), True
+        best, improved = self.memoryless_cost(toward, pressure), True
         while improved:
             improved = False
             for cell in np.flatnonzero(reachable | (self.distance < STEP_SIZE)):
@@ -183,7 +244,7 @@ class RadialModel:
                         continue
                     candidate = toward.copy()
                     candidate[cell] = level
-                    value = cost_of(candidate)
+                    value = self.memoryless_cost(candidate, pressure)
                     if value < best - 1e-12:
                         toward, best, improved = candidate, value, True
         return toward
@@ -200,11 +261,10 @@ class RadialModel:
             previous = current
 
     def _occupancy(self, agent: np.ndarray) -> np.ndarray:
-        return agent if agent.ndim == 2 else self.memoryless_occupancy(agent)
+        return agent if agent.ndim == 3 else self.memoryless_occupancy(agent)
 
     def bounds(self) -> dict[str, float]:
         """Per-step cost of each level of information, ``LEVELS`` in order."""
-        straight = self.memoryless_occupancy(self.straight())
         memoryless = self.alternate(
             lambda agent, agents: self.best_memoryless(
                 self.pressure(self._occupancy(agents[1 - agent]), agent), agents[agent]
@@ -215,9 +275,10 @@ class RadialModel:
         memory = self.alternate(
             lambda agent, agents: self.best_plan(self.pressure(agents[1 - agent], agent)), list(occupancies)
         )
+        straight = self.straight_paths()
         return {
             "full": self.full_information(),
             "memory": min(self.team_cost(*memory), self.team_cost(*occupancies)),
             "memoryless": self.team_cost(*occupancies),
-            "straight": self.team_cost(straight, straight),
+            "straight": self.path_cost(straight, straight),
         }
