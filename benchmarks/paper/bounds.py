@@ -81,7 +81,7 @@ class RadialModel:
     reward: str = "original"
     cells_per_step: int = 8
     steps: int = 100
-    start_mass: tuple | None = None
+    start_mass: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
     goal_nodes: int = 24
 
     @cached_property
