@@ -249,36 +249,38 @@ class RadialModel:
                         toward, best, improved = candidate, value, True
         return toward
 
-    def alternate(self, respond, agents: list) -> list:
-        """Best responses of agent 0, then 1, until a round no longer lowers the team cost."""
+    def alternate(self, respond, agents: list) -> tuple[list, float]:
+        """Best responses of agent 0, then 1, until a round no longer lowers the team cost; the last
+        round's agents and their team cost."""
         previous = np.inf
         while True:
             for agent in (0, 1):
                 agents[agent] = respond(agent, agents)
             current = self.team_cost(*(self._occupancy(a) for a in agents))
             if current > previous - 1e-12:
-                return agents
+                return agents, current
             previous = current
 
     def _occupancy(self, agent: np.ndarray) -> np.ndarray:
+        """An agent's occupancy: its own (open-loop plans) or its memoryless policy's."""
         return agent if agent.ndim == 3 else self.memoryless_occupancy(agent)
 
     def bounds(self) -> dict[str, float]:
         """Per-step cost of each level of information, ``LEVELS`` in order."""
-        memoryless = self.alternate(
+        memoryless, memoryless_level = self.alternate(
             lambda agent, agents: self.best_memoryless(
                 self.pressure(self._occupancy(agents[1 - agent]), agent), agents[agent]
             ),
             [self.straight(), self.straight()],
         )
-        occupancies = [self.memoryless_occupancy(policy) for policy in memoryless]
-        memory = self.alternate(
-            lambda agent, agents: self.best_plan(self.pressure(agents[1 - agent], agent)), list(occupancies)
+        _, memory_level = self.alternate(
+            lambda agent, agents: self.best_plan(self.pressure(self._occupancy(agents[1 - agent]), agent)),
+            list(memoryless),
         )
         straight = self.straight_paths()
         return {
             "full": self.full_information(),
-            "memory": min(self.team_cost(*memory), self.team_cost(*occupancies)),
-            "memoryless": self.team_cost(*occupancies),
+            "memory": min(memory_level, memoryless_level),
+            "memoryless": memoryless_level,
             "straight": self.path_cost(straight, straight),
         }
