@@ -53,6 +53,7 @@ def core_arrays(core: Any) -> dict[str, np.ndarray | None]:
         "_state": core._state,
         "sent": core.sent,
         "steps": core.steps,
+        "needs_reset": core.needs_reset,
         "remaining": core.budget.remaining,
         "messages_sent": core.budget.messages_sent,
     }

@@ -14,6 +14,14 @@ Timing within a step (the physical and verbal actions of step t are chosen toget
 4. the observation of t+1 is built: a delivered message is the sender's position *after* its move (as in the
    authors' code, where the message is read from the new state), so every field of an observation refers to
    the same instant; the budget field is read *after* this step's messages.
+
+Memory settings (off by default: the paper's task sees the goal in every step). ``goal_steps=k`` shows the
+goal only in the observations of the first k steps (those at t = 0 .. k-1, t = 0 being ``reset``'s);
+``goal_seen_by="agent_0"`` shows it to agent 0 alone; both put :data:`NO_MESSAGE` where the goal was, so
+after step k no observation, and so neither a memoryless actor nor a memoryless centralised critic, holds
+it. ``message="goal"`` makes a message carry what the sender sees of the goal (its goal field in the
+observation of t+1, by the same timing as positions) instead of its position: with the goal seen by agent 0
+alone, a team that remembers needs one message, a memoryless one a message every step.
 """
 
 from collections.abc import Sequence
@@ -27,6 +35,10 @@ from sb3_rmaddpg.envs.budget import TeamBudget, check_comm_budget, is_int
 OBSERVABILITIES = ("partial", "full")
 #: Allowed values of ``reward``.
 REWARDS = ("paper", "original")
+#: Allowed values of ``goal_seen_by``: every agent, or agent 0 alone.
+GOAL_OBSERVERS = ("all", "agent_0")
+#: Allowed values of ``message``: what a delivered message carries.
+MESSAGES = ("position", "goal")
 #: Distance one physical action moves an agent along its axis.
 STEP_SIZE = 0.04
 #: Physical actions: none, +x, -x, +y, -y.
@@ -41,7 +53,15 @@ _MOVE_Y = STEP_SIZE * np.array([0.0, 0.0, 0.0, 1.0, -1.0])
 
 
 def check_arrival_args(
-    n_envs: int, n_agents: int, observability: str, comm_budget: int | None, max_steps: int, reward: str
+    n_envs: int,
+    n_agents: int,
+    observability: str,
+    comm_budget: int | None,
+    max_steps: int,
+    reward: str,
+    goal_steps: int | None = None,
+    goal_seen_by: str = "all",
+    message: str = "position",
 ) -> None:
     """
     Reject a configuration early, naming the argument, since a bad value would otherwise surface as a shape
@@ -60,6 +80,20 @@ def check_arrival_args(
         raise ValueError(f"max_steps must be an int >= 1, got {max_steps!r}")
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+    if goal_steps is not None and (not is_int(goal_steps) or not 1 <= goal_steps <= max_steps):
+        raise ValueError(
+            f"goal_steps must be None (goal always seen) or an int in [1, max_steps={max_steps}], "
+            f"got {goal_steps!r}"
+        )
+    if goal_seen_by not in GOAL_OBSERVERS:
+        raise ValueError(f"goal_seen_by must be one of {GOAL_OBSERVERS}, got {goal_seen_by!r}")
+    if message not in MESSAGES:
+        raise ValueError(f"message must be one of {MESSAGES}, got {message!r}")
+    if message == "goal" and observability == "full":
+        raise ValueError(
+            "message='goal' needs observability='partial': under full observation the message slots show "
+            "the teammates' positions, so a goal message would never be seen"
+        )
 
 
 def check_actions(actions: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -107,6 +141,10 @@ class ArrivalCore:
     :param reward: ``"paper"`` (Euclidean, as in the paper's equation) or ``"original"`` (the authors' code,
         ``rewards.py:41``: squared distances to the goal plus twice the pairwise term; each of their agents
         receives the sum of both agents' rewards, twice this)
+    :param goal_steps: show the goal only in the first ``goal_steps`` observations of an episode; None: always
+    :param goal_seen_by: ``"all"`` or ``"agent_0"`` (the teammates never see it themselves)
+    :param message: what a message carries: ``"position"`` (the sender's) or ``"goal"`` (the sender's view of
+        it, :data:`NO_MESSAGE` where it sees none); ``"goal"`` needs partial observation
     """
 
     def __init__(
@@ -117,32 +155,48 @@ class ArrivalCore:
         comm_budget: int | None = 20,
         max_steps: int = 100,
         reward: str = "paper",
+        goal_steps: int | None = None,
+        goal_seen_by: str = "all",
+        message: str = "position",
     ) -> None:
-        check_arrival_args(n_envs, n_agents, observability, comm_budget, max_steps, reward)
+        check_arrival_args(
+            n_envs, n_agents, observability, comm_budget, max_steps, reward, goal_steps, goal_seen_by, message
+        )
         self.n_envs = n_envs
         self.n_agents = n_agents
         self.observability = observability
         self.comm_budget = comm_budget
         self.max_steps = max_steps
         self.reward = reward
+        self.goal_steps = goal_steps
+        self.goal_seen_by = goal_seen_by
+        self.message = message
         self.obs_dim = 5 + 2 * (n_agents - 1)
 
         # Rows: agents' x, agents' y, goal x, goal y, messages' x, messages' y (an agent's message row holds
-        # its position when delivered, else NO_MESSAGE), budget fraction.
+        # what it sent when delivered, else NO_MESSAGE), budget fraction, and each agent's view of the goal
+        # (x rows, y rows: the goal, or NO_MESSAGE where a memory setting hides it).
         m = n_agents
         self._x, self._y = slice(0, m), slice(m, 2 * m)
         self._goal_x, self._goal_y = 2 * m, 2 * m + 1
         self._messages = slice(2 * m + 2, 4 * m + 2)
         self._budget_row = 4 * m + 2
-        self._state = np.zeros((4 * m + 3, n_envs))
+        self._goal_view = slice(4 * m + 3, 6 * m + 3)
+        self._state = np.zeros((6 * m + 3, n_envs))
         self._bind_views()
         self.sent = np.zeros((n_envs, m), dtype=bool)
+        #: Whether the goal is ever hidden; without memory settings observations read the goal rows directly.
+        self.hides_goal = goal_steps is not None or goal_seen_by != "all"
+        self._goal_observers = np.arange(m) == 0 if goal_seen_by == "agent_0" else np.ones(m, dtype=bool)
 
-        # Agent i observes [x_i, y_i, goal, one (x, y) slot per teammate j != i in index order, budget].
+        # Agent i observes [x_i, y_i, its view of the goal, one (x, y) slot per teammate j != i in index
+        # order, budget].
         slots = self._messages.start if observability == "partial" else 0
+        views = self._goal_view.start
         self._obs_rows = np.array(
             [
-                [i, m + i, self._goal_x, self._goal_y]
+                [i, m + i]
+                + ([views + i, views + m + i] if self.hides_goal else [self._goal_x, self._goal_y])
                 + [row for j in range(m) if j != i for row in (slots + j, slots + m + j)]
                 + [self._budget_row]
                 for i in range(m)
@@ -153,6 +207,8 @@ class ArrivalCore:
         self.rngs = [np.random.default_rng() for _ in range(n_envs)]
         self.budget = TeamBudget(n_envs, comm_budget)
         self.steps = np.zeros(n_envs, dtype=np.int64)
+        #: Envs not reset since construction: stepping them would play an episode that never started.
+        self.needs_reset = np.ones(n_envs, dtype=bool)
 
     def _bind_views(self) -> None:
         """Make ``positions`` and ``goal`` views of ``_state``, so that writing them moves the agents."""
@@ -208,7 +264,20 @@ class ArrivalCore:
         self.budget.reset(indices)
         self.steps[indices] = 0
         self._state[self._budget_row] = self.budget.fraction()
+        self._see_goal()
+        self.needs_reset[indices] = False
         return self.observe()
+
+    def _see_goal(self) -> None:
+        """Write every agent's view of the goal for the observation about to be built (its step count)."""
+        if not self.hides_goal:
+            return
+        seen = self._goal_observers[:, None]
+        if self.goal_steps is not None:
+            seen = seen & (self.steps < self.goal_steps)[None, :]
+        views = self._state[self._goal_view].reshape(2, self.n_agents, self.n_envs)
+        goal = self._state[self._goal_x : self._goal_y + 1, None, :]
+        views[:] = np.where(seen, goal, NO_MESSAGE)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """
@@ -220,6 +289,11 @@ class ArrivalCore:
             paper's Euclidean terms whatever ``reward`` is, so curves match the paper's columns),
             ``budget_left`` (fraction) and ``messages_sent`` (this episode)
         """
+        if self.needs_reset.any():
+            raise RuntimeError(
+                f"step() called before reset() in envs {np.flatnonzero(self.needs_reset).tolist()}: "
+                "call reset() first"
+            )
         actions = check_actions(actions, (self.n_envs, self.n_agents, 2))
         state = self._state
         physical = actions[..., 0].T
@@ -227,12 +301,14 @@ class ArrivalCore:
         state[self._y] += _MOVE_Y.take(physical)
 
         self.sent = self.budget.spend(actions[..., 1] == 1)
-        moved = state[: 2 * self.n_agents].reshape(2, self.n_agents, self.n_envs)
-        messages = np.where(self.sent.T, moved, NO_MESSAGE)
+        self.steps += 1
+        self._see_goal()
+        carried = self._goal_view if self.message == "goal" else slice(0, 2 * self.n_agents)
+        content = state[carried].reshape(2, self.n_agents, self.n_envs)
+        messages = np.where(self.sent.T, content, NO_MESSAGE)
         state[self._messages] = messages.reshape(2 * self.n_agents, self.n_envs)
         budget_left = self.budget.fraction()
         state[self._budget_row] = budget_left
-        self.steps += 1
 
         dx = state[self._x] - state[self._goal_x]
         dy = state[self._y] - state[self._goal_y]
@@ -257,7 +333,8 @@ class ArrivalCore:
 
     def observe(self) -> np.ndarray:
         """
-        Every agent's observation ``[own x, own y, goal x, goal y, one (x, y) slot per teammate, budget]``.
+        Every agent's observation ``[own x, own y, goal x, goal y, one (x, y) slot per teammate, budget]``
+        (the goal as the agent sees it: :data:`NO_MESSAGE` where a memory setting hides it).
 
         :return: float32 ``(n_envs, n_agents, obs_dim)``
         """

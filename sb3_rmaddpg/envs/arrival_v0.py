@@ -11,7 +11,11 @@ partial observation added to an env" rather than a second implementation of them
 * :class:`~sb3_rmaddpg.envs.channel.CommChannel` adds the verbal action, the team budget and one message
   slot per teammate carrying the sender's position (``-1`` when none arrived);
 * with ``observability="full"`` the teammates stay visible and the (then redundant) slots are hidden instead,
-  so the budget is still spent and observed as in the paper's full-observation runs.
+  so the budget is still spent and observed as in the paper's full-observation runs;
+* memory settings: the base env's core shows the goal to agent 0 alone where ``goal_seen_by="agent_0"`` (who
+  has the sensor is the task's own business), :class:`~sb3_rmaddpg.envs.channel.ShowFirstSteps` shows it only
+  in the first ``goal_steps`` observations, and ``message="goal"`` makes the channel carry the goal field
+  instead of the position.
 
 The result equals the batched core's observations, rewards and budget arithmetic step for step (tests/
 test_budget.py, against the observations recorded in tests/data/arrival_observations.npz). The batched
@@ -28,12 +32,13 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from sb3_rmaddpg.envs.arrival import N_PHYSICAL, NO_MESSAGE, check_arrival_args
-from sb3_rmaddpg.envs.channel import CommChannel, HideObservation
+from sb3_rmaddpg.envs.channel import CommChannel, HideObservation, ShowFirstSteps
 from sb3_rmaddpg.envs.gym_arrival import SimultaneousArrivalEnv
 from sb3_rmaddpg.envs.rendering import RENDER_MODES, check_render_mode, render_frame
 
-#: Where an agent's own position sits in its observation: what a message carries.
+#: Where an agent's own position and its view of the goal sit in its observation: what a message carries.
 POSITION = slice(0, 2)
+GOAL = slice(2, 4)
 
 
 class ArrivalBaseEnv(ParallelEnv[str, np.ndarray, np.int64]):
@@ -45,15 +50,24 @@ class ArrivalBaseEnv(ParallelEnv[str, np.ndarray, np.int64]):
     :param max_steps: episode length
     :param reward: ``"paper"`` or ``"original"`` (see :class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
     :param render_mode: None or ``"rgb_array"``
+    :param goal_seen_by: ``"all"`` or ``"agent_0"`` (the teammates' goal field holds ``NO_MESSAGE``)
     """
 
     metadata = {"name": "arrival_base_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
 
     def __init__(
-        self, n_agents: int = 2, max_steps: int = 100, reward: str = "paper", render_mode: str | None = None
+        self,
+        n_agents: int = 2,
+        max_steps: int = 100,
+        reward: str = "paper",
+        render_mode: str | None = None,
+        goal_seen_by: str = "all",
     ) -> None:
         # A zero budget: the core never sends, and its budget field (dropped here) is the channel's business.
-        self.env = SimultaneousArrivalEnv(n_agents, "full", 0, max_steps, reward, render_mode)
+        self.env = SimultaneousArrivalEnv(
+            n_agents, "full", 0, max_steps, reward, render_mode, goal_seen_by=goal_seen_by
+        )
+        self.max_steps = max_steps
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(n_agents)]
         self.agents: list[str] = []
@@ -129,13 +143,22 @@ class ArrivalParallelEnv(BaseParallelWrapper):
         comm_budget: int | None = 20,
         max_steps: int = 100,
         reward: str = "paper",
+        goal_steps: int | None = None,
+        goal_seen_by: str = "all",
+        message: str = "position",
     ) -> None:
-        check_arrival_args(1, n_agents, observability, comm_budget, max_steps, reward)
+        check_arrival_args(
+            1, n_agents, observability, comm_budget, max_steps, reward, goal_steps, goal_seen_by, message
+        )
         check_render_mode(render_mode)
-        self.base = ArrivalBaseEnv(n_agents, max_steps, reward, render_mode)
+        self.base = ArrivalBaseEnv(n_agents, max_steps, reward, render_mode, goal_seen_by)
+        goal: ParallelEnv = self.base
+        if goal_steps is not None:
+            goal = ShowFirstSteps(self.base, {"goal": GOAL}, goal_steps, fill=NO_MESSAGE)
         teammates = slice(4, 2 + 2 * n_agents)
-        seen = self.base if observability == "full" else HideObservation(self.base, {"teammates": teammates})
-        self.channel = CommChannel(seen, comm_budget, message=POSITION, no_message=NO_MESSAGE)
+        seen = goal if observability == "full" else HideObservation(goal, {"teammates": teammates})
+        carried = GOAL if message == "goal" else POSITION
+        self.channel = CommChannel(seen, comm_budget, message=carried, no_message=NO_MESSAGE)
         slots = slice(2 + 2 * n_agents, 4 * n_agents)
         super().__init__(
             self.channel if observability == "partial" else HideObservation(self.channel, {"slots": slots})

@@ -6,7 +6,8 @@ plus the team's remaining budget in its observation; messages are spent with the
 (:class:`~sb3_rmaddpg.envs.budget.TeamBudget`: a whole-message count shared by the team, simultaneous
 senders served lowest index first, 0 = no messages, None = unlimited). :class:`HideObservation` drops
 named slices of each agent's observation (its teammates' features), for tasks that have no partial
-observability of their own. Stacked, ``CommChannel(HideObservation(env, ...), message=...)`` gives the
+observability of their own; :class:`ShowFirstSteps` shows named slices only in an episode's first steps, for
+tasks that need memory. Stacked, ``CommChannel(HideObservation(env, ...), message=...)`` gives the
 arrival task's setting on any env: an agent sees a teammate only through the messages the budget allows.
 The arrival env's own PettingZoo view (:mod:`~sb3_rmaddpg.envs.arrival_v0`) is built exactly this way.
 
@@ -22,7 +23,7 @@ whose last entry communicates when > 0 (``Box(d + 1 + k)`` with k symbols: the a
 ``1 + k`` entries picks silence or a symbol). ``V`` is 2 (silent, communicate) or ``1 + k``.
 """
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -54,28 +55,44 @@ def _slice_indices(part: slice, dim: int, name: str, agent: str) -> np.ndarray:
     return indices
 
 
+def _agents_of(env: ParallelEnv, agents: Sequence[str] | None) -> list[str]:
+    """The agents a wrapper applies to (all by default); a clear error for one the env does not have."""
+    chosen = list(env.possible_agents if agents is None else agents)
+    if not chosen or any(agent not in env.possible_agents for agent in chosen):
+        raise ValueError(f"agents must be some of {env.possible_agents}, got {agents!r}")
+    return chosen
+
+
+def _named_slices(value: object, name: str) -> dict[str, slice]:
+    if not isinstance(value, Mapping) or not value:
+        raise ValueError(f"{name} must be a non-empty mapping of name -> slice, got {value!r}")
+    return dict(value)
+
+
 class HideObservation(BaseParallelWrapper):
     """
-    Drop named slices of every agent's flat observation, so that it no longer sees what they held.
+    Drop named slices of agents' flat observations, so that they no longer see what the slices held.
 
     :param env: a ParallelEnv with Box observations
     :param hidden: name -> slice of the flat observation, e.g. ``{"other agents": slice(10, 14)}`` for
         simple_spread_v4 with 3 agents; the names only serve messages and :attr:`hidden`
-    :raises ValueError: if a slice is empty or outside an agent's observation
+    :param agents: whose observations lose the slices (default all)
+    :raises ValueError: if a slice is empty or outside an agent's observation, or an agent unknown
     """
 
-    def __init__(self, env: ParallelEnv, hidden: Mapping[str, slice]) -> None:
+    def __init__(
+        self, env: ParallelEnv, hidden: Mapping[str, slice], agents: Sequence[str] | None = None
+    ) -> None:
         super().__init__(env)
-        if not isinstance(hidden, Mapping) or not hidden:
-            raise ValueError(f"hidden must be a non-empty mapping of name -> slice, got {hidden!r}")
-        self.hidden = dict(hidden)
+        self.hidden = _named_slices(hidden, "hidden")
+        chosen = _agents_of(env, agents)
         self._kept: dict[str, np.ndarray] = {}
         self._spaces: dict[str, spaces.Box] = {}
         for agent in env.possible_agents:
             box = _box_of(env, agent, "HideObservation")
             dim = int(np.prod(box.shape))
             keep = np.ones(dim, dtype=bool)
-            for name, part in self.hidden.items():
+            for name, part in self.hidden.items() if agent in chosen else ():
                 keep[_slice_indices(part, dim, f"hidden[{name!r}]", agent)] = False
             self._kept[agent] = np.flatnonzero(keep)
             self._spaces[agent] = spaces.Box(box.low.ravel()[keep], box.high.ravel()[keep], dtype=box.dtype)
@@ -95,6 +112,89 @@ class HideObservation(BaseParallelWrapper):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         obs, rewards, terminations, truncations, infos = self.env.step(actions)
         return self._hide(obs), rewards, terminations, truncations, infos
+
+
+def episode_length(env: ParallelEnv) -> int | None:
+    """The episode length an env declares (``max_cycles`` in MPE, ``max_steps`` in the arrival views)."""
+    for name in ("max_cycles", "max_steps"):
+        value = getattr(env.unwrapped, name, None)
+        if is_int(value):
+            return int(value)
+    return None
+
+
+class ShowFirstSteps(BaseParallelWrapper):
+    """
+    Show named slices of agents' observations only in the first ``steps`` observations of an episode (those
+    of steps 0 .. steps - 1, step 0 being ``reset``'s), ``fill`` afterwards: the "repeat first" idea of
+    memory benchmarks such as POPGym. After that, only an agent that remembers knows what they held, so
+    neither a memoryless actor nor a memoryless centralised critic (which sees the joint observation) has a
+    Markov input. The observation spaces are unchanged (their bounds widened to hold ``fill``).
+
+    :param env: a ParallelEnv with Box observations
+    :param shown: name -> slice of the flat observation, e.g. ``{"goal": slice(2, 4)}``
+    :param steps: how many observations show them, >= 1 and at most the episode length where the env
+        declares one (``max_cycles``, ``max_steps``)
+    :param fill: what the slices hold afterwards
+    :param agents: whose observations this applies to (default all); the others see every step
+    :raises ValueError: if an argument does not fit the env, naming it
+    """
+
+    def __init__(
+        self,
+        env: ParallelEnv,
+        shown: Mapping[str, slice],
+        steps: int = 1,
+        fill: float = 0.0,
+        agents: Sequence[str] | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.shown = _named_slices(shown, "shown")
+        length = episode_length(env)
+        if not is_int(steps) or steps < 1 or (length is not None and steps > length):
+            bound = "" if length is None else f" and <= the episode length {length}"
+            raise ValueError(f"steps must be an int >= 1{bound}, got {steps!r}")
+        if not np.isfinite(fill):
+            raise ValueError(f"fill must be a finite number, got {fill!r}")
+        chosen = _agents_of(env, agents)
+        self.steps, self.fill = steps, fill
+        self._masked: dict[str, np.ndarray] = {}
+        self._spaces: dict[str, spaces.Box] = {}
+        for agent in env.possible_agents:
+            box = _box_of(env, agent, "ShowFirstSteps")
+            dim = int(np.prod(box.shape))
+            masked = np.zeros(dim, dtype=bool)
+            for name, part in self.shown.items() if agent in chosen else ():
+                masked[_slice_indices(part, dim, f"shown[{name!r}]", agent)] = True
+            low, high = box.low.ravel().copy(), box.high.ravel().copy()
+            low[masked], high[masked] = np.minimum(low[masked], fill), np.maximum(high[masked], fill)
+            self._masked[agent] = np.flatnonzero(masked)
+            self._spaces[agent] = spaces.Box(low, high, dtype=box.dtype)
+        self._t = 0
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._spaces[agent]
+
+    def _mask(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {}
+        for agent, obs in observations.items():
+            flat = np.array(obs, dtype=self._spaces[agent].dtype).ravel()
+            if self._t >= self.steps:
+                flat[self._masked[agent]] = self.fill
+            out[agent] = flat
+        return out
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self._t = 0
+        return self._mask(obs), infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        obs, rewards, terminations, truncations, infos = self.env.step(actions)
+        self._t += 1
+        return self._mask(obs), rewards, terminations, truncations, infos
 
 
 class CommChannel(BaseParallelWrapper):

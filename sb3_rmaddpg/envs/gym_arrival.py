@@ -63,6 +63,8 @@ class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
     :param max_steps: episode length
     :param reward: ``"paper"`` or ``"original"`` (see :class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
     :param render_mode: None or ``"rgb_array"``
+    :param memory: the core's memory settings, ``goal_steps``, ``goal_seen_by`` and ``message``
+        (:class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -75,9 +77,10 @@ class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
         max_steps: int = 100,
         reward: str = "paper",
         render_mode: str | None = None,
+        **memory: Any,
     ) -> None:
         check_render_mode(render_mode)
-        self.core = ArrivalCore(1, n_agents, observability, comm_budget, max_steps, reward)
+        self.core = ArrivalCore(1, n_agents, observability, comm_budget, max_steps, reward, **memory)
         self.observation_space, self.action_space = arrival_spaces(self.core)
         self.render_mode = render_mode
 

@@ -97,6 +97,91 @@ class WaitForTeammate(ScriptedTeam):
         return np.where(own + STEP_SIZE / 2 > balance, toward_goal(observation), 0)
 
 
+def _known(values: np.ndarray) -> np.ndarray:
+    """Where a pair of goal fields holds a goal (not the ``NO_MESSAGE`` of a hidden goal or empty slot)."""
+    return ~(values == NO_MESSAGE).all(axis=-1)
+
+
+def step_toward(position: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The physical action along the larger gap to ``target``; standing still within half a step of it."""
+    gap = target - position
+    physical = toward_goal(np.concatenate([position, target], axis=-1))
+    physical[np.abs(gap).max(axis=-1) < STEP_SIZE / 2] = 0
+    return physical
+
+
+class GoalSeekers:
+    """
+    Reference teams for the arrival task's memory settings (``goal_steps``, ``goal_seen_by``, ``message``):
+    an agent walks straight to the goal while it knows it, and otherwise heads for ``fallback``.
+
+    What an agent knows of the goal comes from its goal field and, with ``goal_messages``, from the goal a
+    teammate's message carried. With ``memory`` it keeps the last goal it knew (the recurrent state, one
+    goal per agent, reset at episode starts); without, it knows only what this observation shows. Agent 0
+    communicates while it knows the goal and a teammate may not: with memory once (its first step, which is
+    all a remembering teammate needs), without memory in every step the budget allows.
+
+    Under the paper's reward (team cost ``2 max_i d_i`` per step for two agents) walking straight to a known
+    goal is optimal, so the remembering team is the optimum wherever every agent learns the goal at the
+    start; an agent that does not know it can do no better than to stand where the expected cost is least,
+    about the centre of the square for a goal uniform on it. The memoryless team is the best memoryless rule
+    we know: once the goal is gone its own position says nothing of the goal, so it can only head for a
+    fixed point; ``fallback`` says which (``"centre"`` or ``"still"``).
+
+    :param memory: remember the goal once known
+    :param fallback: ``"centre"`` (head for (0, 0) and stay) or ``"still"`` (stand still)
+    :param goal_messages: the env's messages carry the goal (``message="goal"``), so agent 0 speaks
+    """
+
+    FALLBACKS = ("centre", "still")
+
+    def __init__(self, memory: bool, fallback: str = "centre", goal_messages: bool = False) -> None:
+        if fallback not in self.FALLBACKS:
+            raise ValueError(f"fallback must be one of {self.FALLBACKS}, got {fallback!r}")
+        self.memory, self.fallback, self.goal_messages = memory, fallback, goal_messages
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """
+        :param state: ``(goal (n_envs, n_agents, 2), known bool (n_envs, n_agents))``, None at the start
+        :return: actions ``(n_envs, n_agents, [physical, verbal])`` and the next state (None without memory)
+        """
+        obs = np.asarray(observation)
+        n_envs, n_agents = obs.shape[:2]
+        goal, known = obs[..., 2:4].copy(), _known(obs[..., 2:4])
+        if self.goal_messages:
+            slots = obs[..., 4:-1].reshape(n_envs, n_agents, n_agents - 1, 2)
+            heard = _known(slots)
+            first = heard.argmax(axis=-1)
+            use = heard.any(axis=-1) & ~known
+            goal[use] = np.take_along_axis(slots, first[..., None, None], axis=2)[:, :, 0][use]
+            known |= use
+        fresh = (
+            np.ones(n_envs, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
+        )
+        if self.memory:
+            if state is not None:
+                kept_goal, kept = state
+                kept = kept & ~fresh[:, None]
+                goal = np.where(known[..., None], goal, kept_goal)
+                known = known | kept
+            next_state = (goal.copy(), known.copy())
+        target = np.where(known[..., None], goal, 0.0)
+        physical = step_toward(obs[..., 0:2], target)
+        if self.fallback == "still":
+            physical[~known] = 0
+        verbal = np.zeros_like(physical)
+        if self.goal_messages:
+            speaks = known[:, 0] & (fresh if self.memory else True)
+            verbal[:, 0] = speaks
+        return np.stack([physical, verbal], axis=-1), (next_state if self.memory else None)
+
+
 class RandomTeam:
     """Uniformly random actions (moves and messages), the baseline to beat; for any env's joint action space.
 

@@ -37,6 +37,8 @@ class ArrivalVecEnv(VecEnv):
     :param max_steps: episode length
     :param reward: ``"paper"`` or ``"original"``
     :param render_mode: None or ``"rgb_array"``
+    :param memory: the core's memory settings, ``goal_steps``, ``goal_seen_by`` and ``message``
+        (:class:`~sb3_rmaddpg.envs.arrival.ArrivalCore`)
     """
 
     _actions: np.ndarray
@@ -50,9 +52,10 @@ class ArrivalVecEnv(VecEnv):
         max_steps: int = 100,
         reward: str = "paper",
         render_mode: str | None = None,
+        **memory: Any,
     ) -> None:
         check_render_mode(render_mode)
-        self.core = ArrivalCore(n_envs, n_agents, observability, comm_budget, max_steps, reward)
+        self.core = ArrivalCore(n_envs, n_agents, observability, comm_budget, max_steps, reward, **memory)
         # Set before VecEnv.__init__, which reads it through get_attr.
         self.render_mode = render_mode
         super().__init__(n_envs, *arrival_spaces(self.core))

@@ -1,0 +1,278 @@
+"""Where memory must pay: tasks that need memory by construction, every learner, and the verdict.
+
+``python -m benchmarks.studies.memory run --experiments a b --seeds 4 --jobs 2`` trains the unfinished runs;
+``python -m benchmarks.studies.memory report`` evaluates the reference teams and writes the tables
+(``results.md``, ``summary.json``) and figures from the finished runs, under ``benchmarks/results/memory/``.
+
+Experiments (the paper's reward, under which walking straight to a known goal is optimal, so the value of
+memory is large and clean):
+
+* ``a``: arrival, the goal seen only in the first observation (partial observation, no messages): after
+  step 1 no observation holds the goal, so neither a memoryless actor nor a memoryless critic has a
+  Markov input;
+* ``b``: arrival, the goal seen by agent 0 alone, messages carrying the goal, budgets 0 / 1 / 5 / 100: with
+  memory one message suffices, without it the teammate needs one every step;
+* ``c``: mpe2's simple_speaker_listener_v4, the speaker heard only in the listener's first two observations
+  (its first word), the listener's velocity hidden.
+
+Learners: MADDPG, MADDPG on 4 stacked frames, the recurrent actor (MLP critic), the recurrent critic (MLP
+actor), R-MADDPG, and sb3-contrib's RecurrentPPO with one LSTM policy shared by all agents (through
+SuperSuit, :mod:`sb3_rmaddpg.baselines`), at one env-step budget per task, evaluated greedy on the same
+fixed episodes as the scripted reference teams.
+"""
+
+import argparse
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+
+from benchmarks.harness.evaluation import paired_returns
+from benchmarks.harness.runner import Run, sweep
+from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
+from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
+from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
+from sb3_rmaddpg.envs.scripted import GoalSeekers, RandomTeam
+from sb3_rmaddpg.envs.speaker_listener import SpeakerListenerTeam, memory_speaker_listener
+
+STUDY = "memory"
+ROOT = Path("benchmarks/results")
+#: Greedy evaluation episodes of the final models and the references (paired, fixed seeds).
+EVAL_EPISODES = 500
+#: Episodes of each point of a learning curve (the first of the fixed episodes).
+CURVE_EPISODES = 100
+CURVE_POINTS = 10
+#: The README quick start's settings (16 envs, batches of 32 episodes) with one update per 100 env steps
+#: of each env at four times its rate: memory is learnt from many small updates.
+MADDPG_KWARGS: dict[str, Any] = {
+    "batch_size": 32,
+    "learning_starts": 3_200,
+    "gradient_steps": 16,
+    "learning_rate": 1e-3,
+}
+N_ENVS = 16
+#: sb3-contrib's RecurrentPPO defaults except: rollouts of 128 steps of 32 agent-envs, 4 epochs of batches
+#: of 512 steps (10 epochs of 128 take ten times as long on a CPU for no gain in a pilot), the LSTM as wide
+#: as R-MADDPG's.
+PPO_KWARGS: dict[str, Any] = {
+    "n_steps": 128,
+    "batch_size": 512,
+    "n_epochs": 4,
+    "policy_kwargs": {"lstm_hidden_size": 64},
+}
+
+
+@dataclass(frozen=True)
+class Task:
+    """A memory task: an arrival setting (``env_kwargs`` of the batched core) or a PettingZoo env."""
+
+    label: str
+    env_kwargs: dict[str, Any]
+    steps: int
+    pettingzoo: bool = False
+
+    def parallel_env(self) -> Any:
+        if self.pettingzoo:
+            return memory_speaker_listener(**self.env_kwargs)
+        return arrival_parallel_env(**self.env_kwargs)
+
+    def vec_env(self, n_envs: int, seed: int) -> VecEnv:
+        """The multi-agent learners' env: the batched core, or the PettingZoo env through the adapter."""
+        if self.pettingzoo:
+            return make_multiagent_vec_env(
+                partial(memory_speaker_listener, **self.env_kwargs), n_envs=n_envs, seed=seed
+            )
+        return make_arrival_vec_env(n_envs, seed=seed, **self.env_kwargs)
+
+    def references(self) -> dict[str, Any]:
+        """Scripted teams to read the learners against (see their docstrings for which is optimal)."""
+        if self.pettingzoo:
+            return {
+                "remembering team": SpeakerListenerTeam(memory=True),
+                "memoryless team (centroid)": SpeakerListenerTeam(memory=False),
+                "memoryless team (stand still)": SpeakerListenerTeam(memory=False, fallback="still"),
+            }
+        goal_messages = self.env_kwargs.get("message") == "goal"
+        return {
+            "remembering team": GoalSeekers(memory=True, goal_messages=goal_messages),
+            "memoryless team (centre)": GoalSeekers(memory=False, goal_messages=goal_messages),
+            "memoryless team (stand still)": GoalSeekers(False, "still", goal_messages),
+        }
+
+
+ARRIVAL = {"observability": "partial", "reward": "paper", "max_steps": 100}
+AGENT0 = {**ARRIVAL, "goal_seen_by": "agent_0", "message": "goal"}
+TASKS = {
+    "first-step": Task(
+        "arrival, goal seen in the first step only", {**ARRIVAL, "goal_steps": 1, "comm_budget": 0}, 200_000
+    ),
+    **{
+        f"agent0-b{budget}": Task(
+            f"arrival, goal seen by agent 0 only, {budget} messages",
+            {**AGENT0, "comm_budget": budget},
+            200_000,
+        )
+        for budget in (0, 1, 5, 100)
+    },
+    "speaker-listener": Task(
+        "speaker-listener, speaker heard in the first step only", {"max_cycles": 25}, 200_000, pettingzoo=True
+    ),
+}
+EXPERIMENTS = {
+    "a": ["first-step"],
+    "b": ["agent0-b1", "agent0-b0", "agent0-b5", "agent0-b100"],
+    "c": ["speaker-listener"],
+}
+
+
+@dataclass(frozen=True)
+class Learner:
+    """A compared learner: R-MADDPG's policy and flags, stacked frames, or the shared RecurrentPPO."""
+
+    label: str
+    policy: str = "LstmPolicy"
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    frame_stack: int = 1
+    shared_ppo: bool = False
+    colour: str = "black"
+
+
+LEARNERS = {
+    "maddpg": Learner("MADDPG", "MlpPolicy", colour="tab:red"),
+    "maddpg-fs4": Learner("MADDPG, 4 stacked frames", "MlpPolicy", frame_stack=4, colour="tab:purple"),
+    "actor": Learner("recurrent actor", policy_kwargs={"recurrent_critic": False}, colour="tab:orange"),
+    "critic": Learner("recurrent critic", policy_kwargs={"recurrent_actor": False}, colour="tab:blue"),
+    "rmaddpg": Learner("R-MADDPG", colour="tab:green"),
+    "rppo": Learner("RecurrentPPO (shared LSTM)", shared_ppo=True, colour="tab:brown"),
+}
+
+
+def learner_env(task: Task, learner: Learner, n_envs: int, seed: int) -> VecEnv:
+    env = task.vec_env(n_envs, seed)
+    return VecFrameStack(env, learner.frame_stack) if learner.frame_stack > 1 else env
+
+
+def make_model(task: Task, learner: Learner, seed: int) -> Any:
+    if learner.shared_ppo:
+        from sb3_contrib import RecurrentPPO
+
+        from sb3_rmaddpg.baselines import shared_policy_vec_env
+
+        env = shared_policy_vec_env(task.parallel_env, N_ENVS, seed=seed)
+        return RecurrentPPO("MlpLstmPolicy", env, seed=seed, **PPO_KWARGS)
+    env = learner_env(task, learner, N_ENVS, seed)
+    return RecurrentMADDPG(
+        learner.policy, env, policy_kwargs=learner.policy_kwargs, seed=seed, **MADDPG_KWARGS
+    )
+
+
+def evaluator(task: Task, learner: Learner, model: Any) -> tuple[Any, Any]:
+    """``(policy, make_env)`` for paired evaluation of a trained ``model``."""
+    if not learner.shared_ppo:
+        return model, lambda n, seed: learner_env(task, learner, n, seed)
+    from sb3_rmaddpg.baselines import SharedPolicyTeam, shared_policy_vec_env
+
+    if task.pettingzoo:  # heterogeneous agents: play through SuperSuit's padding, as in training
+        return model, lambda n, seed: shared_policy_vec_env(task.parallel_env, n, seed=seed)
+    return SharedPolicyTeam(model), lambda n, seed: task.vec_env(n, seed)
+
+
+def evaluate(task: Task, learner: Learner, model: Any, episodes: int) -> np.ndarray:
+    policy, make_env = evaluator(task, learner, model)
+    if learner.shared_ppo and task.pettingzoo:
+        from sb3_rmaddpg.baselines import team_returns
+        from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
+
+        return team_returns(policy, make_env(episodes, EVAL_SEED_OFFSET).venv)
+    return paired_returns(policy, make_env, episodes)
+
+
+def train(run: Run, directory: Path) -> dict[str, Any]:
+    """Train one run in :data:`CURVE_POINTS` chunks, a greedy curve point after each, then evaluate it on
+    the paired episodes and save its model and returns."""
+    task, learner = TASKS[run.task], LEARNERS[run.learner]
+    th.set_num_threads(1)
+    model = make_model(task, learner, run.seed)
+    # RecurrentPPO counts one step per agent; the multi-agent learners one per team step.
+    per_step = len(task.parallel_env().possible_agents) if learner.shared_ppo else 1
+    curve, start = [], time.perf_counter()
+    for point in range(1, CURVE_POINTS + 1):
+        model.learn(task.steps * per_step // CURVE_POINTS, reset_num_timesteps=False)
+        train_s = time.perf_counter() - start
+        curve.append(
+            {
+                "steps": point * task.steps // CURVE_POINTS,
+                "greedy_return": float(evaluate(task, learner, model, CURVE_EPISODES).mean()),
+                "train_s": train_s,
+            }
+        )
+        start = time.perf_counter() - train_s  # curve evaluations do not count as training time
+    returns = evaluate(task, learner, model, EVAL_EPISODES)
+    directory.mkdir(parents=True, exist_ok=True)
+    np.save(directory / "returns.npy", returns.astype(np.float32))
+    model.save(directory / "model.zip")
+    return {
+        "task": task.env_kwargs,
+        "learner": learner.label,
+        "steps": task.steps,
+        "train_s": curve[-1]["train_s"],
+        "greedy_return": float(returns.mean()),
+        "curve": curve,
+        "algorithm": PPO_KWARGS if learner.shared_ppo else MADDPG_KWARGS,
+    }
+
+
+def reference_returns(task_name: str, root: Path) -> dict[str, np.ndarray]:
+    """The scripted and random teams' paired returns on ``task_name``, cached as ``references.npz``."""
+    path = root / STUDY / "references" / f"{task_name}.npz"
+    if path.is_file():
+        return dict(np.load(path))
+    task = TASKS[task_name]
+    make_env = partial(_plain_env, task)
+    out = {name: paired_returns(team, make_env, EVAL_EPISODES) for name, team in task.references().items()}
+    out["random team"] = paired_returns(RandomTeam(make_env(1, 0).action_space, 0), make_env, EVAL_EPISODES)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **{name: values.astype(np.float32) for name, values in out.items()})
+    return out
+
+
+def _plain_env(task: Task, n_envs: int, seed: int) -> VecEnv:
+    return task.vec_env(n_envs, seed)
+
+
+def runs_of(tasks: list[str], learners: list[str], seeds: int) -> list[Run]:
+    """Seed by seed, so that a sweep cut short holds complete comparisons over its first seeds."""
+    return [
+        Run(STUDY, task, learner, seed) for seed in range(seeds) for task in tasks for learner in learners
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.studies.memory", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("command", choices=["run", "report"])
+    parser.add_argument("--experiments", nargs="+", choices=list(EXPERIMENTS), default=list(EXPERIMENTS))
+    parser.add_argument(
+        "--tasks", nargs="+", choices=list(TASKS), help="train only these tasks (default: the experiments')"
+    )
+    parser.add_argument("--learners", nargs="+", choices=list(LEARNERS), default=list(LEARNERS))
+    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=ROOT)
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        tasks = args.tasks or [task for name in args.experiments for task in EXPERIMENTS[name]]
+        sweep(runs_of(tasks, args.learners, args.seeds), train, args.out, args.jobs)
+    from benchmarks.studies.memory_report import report
+
+    report(args.out, args.experiments, args.seeds)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+"""Tables and figures of the memory study (:mod:`benchmarks.studies.memory`), from its finished runs.
+
+Every number is a greedy return on the same fixed episodes (higher is better): learners as the mean over
+seeds ± the standard error over seeds; "vs MADDPG" is the difference of seed means ± its standard error;
+"gap closed" is the share of MADDPG's gap to the remembering team that a learner closes.
+"""
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from benchmarks.harness.evaluation import mean_and_error, versus
+from benchmarks.harness.runner import Run, read_result, write_json
+from benchmarks.studies.memory import EXPERIMENTS, LEARNERS, STUDY, TASKS, reference_returns
+
+REFERENCE_STYLES = {"remembering team": "-", "random team": ":"}
+
+
+def task_rows(task: str, root: Path, seeds: int) -> dict[str, Any]:
+    """Per learner: the seeds' greedy returns and curves (finished runs only)."""
+    rows = {}
+    for name in LEARNERS:
+        results = [read_result(Run(STUDY, task, name, seed), root) for seed in range(seeds)]
+        results = [result for result in results if result is not None]
+        if results:
+            rows[name] = {
+                "returns": np.array([result["greedy_return"] for result in results]),
+                "curves": [result["curve"] for result in results],
+                "train_s": float(np.median([result["train_s"] for result in results])),
+            }
+    return rows
+
+
+def _fmt(mean: float, error: float) -> str:
+    return f"{mean:.1f} ± {error:.1f}"
+
+
+def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray]) -> tuple[list[str], dict]:
+    remember = float(references["remembering team"].mean())
+    maddpg = rows.get("maddpg")
+    lines = [
+        f"### {TASKS[task].label} (`{task}`, {TASKS[task].steps:,} steps)",
+        "",
+        "| learner | greedy return | seeds | vs MADDPG (seeds) | gap to remembering team closed | train s |",
+        "|---|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {"references": {}, "learners": {}}
+    for name, row in rows.items():
+        mean, error = mean_and_error(row["returns"])
+        entry: dict[str, Any] = {"mean": mean, "se": error, "seeds": len(row["returns"])}
+        vs, closed = "", ""
+        if maddpg is not None and name != "maddpg":
+            diff, diff_error = versus(row["returns"], maddpg["returns"])
+            gap = remember - maddpg["returns"].mean()
+            entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=diff / gap)
+            vs, closed = f"{diff:+.1f} ± {diff_error:.1f}", f"{diff / gap:.0%}"
+        summary["learners"][name] = entry
+        lines.append(
+            f"| {LEARNERS[name].label} | {_fmt(mean, error)} | {len(row['returns'])} | {vs} | {closed} "
+            f"| {row['train_s']:.0f} |"
+        )
+    for name, returns in references.items():
+        summary["references"][name] = float(returns.mean())
+        error = returns.std(ddof=1) / np.sqrt(len(returns))
+        lines.append(f"| *{name}* | {_fmt(float(returns.mean()), float(error))} (episodes) | | | | |")
+    return [*lines, ""], summary
+
+
+def plot_curves(task: str, rows: dict[str, Any], references: dict[str, np.ndarray], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name, row in rows.items():
+        steps = np.array([point["steps"] for point in row["curves"][0]])
+        values = np.array([[point["greedy_return"] for point in curve] for curve in row["curves"]])
+        mean = values.mean(0)
+        ax.plot(steps, mean, color=LEARNERS[name].colour, label=f"{LEARNERS[name].label} ({len(values)})")
+        if len(values) > 1:
+            error = values.std(0, ddof=1) / np.sqrt(len(values))
+            ax.fill_between(steps, mean - error, mean + error, color=LEARNERS[name].colour, alpha=0.15)
+    for name, returns in references.items():
+        ax.axhline(returns.mean(), color="grey", ls=REFERENCE_STYLES.get(name, "--"), lw=1, label=name)
+    ax.set(xlabel="env steps", ylabel="greedy return (100 fixed episodes)", title=TASKS[task].label)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_budgets(summaries: dict[str, Any], path: Path) -> None:
+    """Experiment b: final greedy return against the message budget, learners and references."""
+    budgets = [(int(task.removeprefix("agent0-b")), task) for task in EXPERIMENTS["b"] if task in summaries]
+    budgets.sort()
+    if len(budgets) < 2:
+        return
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    x = np.arange(len(budgets))
+    for name, learner in LEARNERS.items():
+        points = [(i, summaries[task]["learners"].get(name)) for i, (_, task) in enumerate(budgets)]
+        points = [(i, entry) for i, entry in points if entry]
+        if points:
+            ax.errorbar(
+                [i for i, _ in points],
+                [entry["mean"] for _, entry in points],
+                [entry["se"] for _, entry in points],
+                color=learner.colour,
+                marker="o",
+                capsize=3,
+                label=learner.label,
+            )
+    for name in summaries[budgets[0][1]]["references"]:
+        values = [summaries[task]["references"][name] for _, task in budgets]
+        ax.plot(x, values, color="grey", ls=REFERENCE_STYLES.get(name, "--"), lw=1, label=name)
+    ax.set_xticks(x, [str(budget) for budget, _ in budgets])
+    ax.set(xlabel="message budget", ylabel="greedy return", title="goal seen by agent 0 only")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def report(root: Path, experiments: list[str], seeds: int) -> None:
+    """Write ``results.md``, ``summary.json`` and one figure per task (plus the budget sweep)."""
+    out = root / STUDY
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# Memory study",
+        "",
+        "Written by `python -m benchmarks.studies.memory report` (`benchmarks/studies/memory.py`). Greedy",
+        "returns on 500 fixed episodes (higher is better), mean ± standard error over seeds.",
+        "",
+    ]
+    summaries = {}
+    for name in experiments:
+        for task in EXPERIMENTS[name]:
+            rows = task_rows(task, root, seeds)
+            references = reference_returns(task, root)
+            table, summaries[task] = task_table(task, rows, references)
+            lines += [*table, f"![{task}]({task}.png)", ""]
+            plot_curves(task, rows, references, out / f"{task}.png")
+    if "b" in experiments:
+        plot_budgets(summaries, out / "budgets.png")
+        lines += ["![budget sweep](budgets.png)", ""]
+    (out / "results.md").write_text("\n".join(lines))
+    write_json(out / "summary.json", summaries)
+    print("\n".join(lines))
