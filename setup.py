@@ -53,6 +53,9 @@ extras = {
     ],
     # Ray, for the zoo's and the benchmarks' --ray (2.60 is the oldest release tested)
     "cluster": ["ray>=2.60,<3"],
+    # The baseline users would otherwise pick: RecurrentPPO with one policy shared by all agents, through
+    # SuperSuit (sb3_rmaddpg.baselines)
+    "baselines": ["sb3-contrib>=2.3", "supersuit>=3.9"],
     "extra": [
         "mpe2>=1.2",
         "matplotlib>=3.6",

@@ -20,12 +20,17 @@ from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-try:
-    import supersuit as ss
-except ImportError as error:  # pragma: no cover - the message is the point
-    raise ImportError(
-        "sb3_rmaddpg.baselines needs SuperSuit and sb3-contrib: pip install 'sb3_rmaddpg[baselines]'"
-    ) from error
+
+def _supersuit() -> Any:
+    """SuperSuit, imported where it is used: it is the ``baselines`` extra's, not a runtime requirement."""
+    try:
+        import supersuit
+    except ImportError as error:
+        raise ImportError(
+            "sb3_rmaddpg.baselines needs SuperSuit (and sb3-contrib for RecurrentPPO): "
+            'pip install "sb3_rmaddpg[baselines]"'
+        ) from error
+    return supersuit
 
 
 def _homogeneous(env: ParallelEnv) -> bool:
@@ -58,6 +63,7 @@ class SharedPolicyVecEnv(VecEnv):
         if not isinstance(env, ParallelEnv):
             raise ValueError(f"make_env must make a PettingZoo ParallelEnv, got {type(env).__name__}")
         self.possible_agents = list(env.possible_agents)
+        ss = _supersuit()
         if not _homogeneous(env):
             env = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(env)))
         self.n_agents = len(self.possible_agents)

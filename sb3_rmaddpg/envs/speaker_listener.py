@@ -12,7 +12,6 @@ what it heard knows which landmark is the goal.
 from typing import Any
 
 import numpy as np
-from mpe2 import simple_speaker_listener_v4
 from pettingzoo import ParallelEnv
 
 from sb3_rmaddpg.envs.channel import HideObservation, ShowFirstSteps
@@ -33,6 +32,8 @@ def memory_speaker_listener(
 
     :param env_kwargs: simple_speaker_listener_v4's keyword arguments (``max_cycles``, ``continuous_actions``)
     """
+    from mpe2 import simple_speaker_listener_v4  # mpe2 is an extra's, not a runtime requirement
+
     env = simple_speaker_listener_v4.parallel_env(**env_kwargs)
     env = ShowFirstSteps(
         env, {"communication": LISTENER_SLICES["communication"]}, message_steps, agents=[LISTENER]
