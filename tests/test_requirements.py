@@ -112,3 +112,24 @@ def test_the_demo_needs_neither_optuna_nor_supersuit(tmp_path: Path) -> None:
         tmp_path, ("optuna", "supersuit"), sys.executable, "-m", "sb3_rmaddpg.demo", "--help"
     )
     assert help_text.returncode == 0 and "--timesteps" in help_text.stdout, help_text.stderr
+
+
+LOCK = ROOT / "constraints.txt"
+PIN = re.compile(r"^(?P<name>[A-Za-z0-9._-]+)==(?P<version>\S+)", re.MULTILINE)
+
+
+def test_the_lock_pins_public_versions_only() -> None:
+    """A local label (``torch==2.13.0+cpu``) exists only on its maker's index, so the README's commands would
+    stop at "No matching distribution" on an ordinary machine."""
+    pins = {match["name"]: match["version"] for match in PIN.finditer(LOCK.read_text())}
+    assert "torch" in pins
+    assert {name: version for name, version in pins.items() if "+" in version} == {}
+
+
+def test_regenerating_the_lock_drops_local_labels(tmp_path: Path) -> None:
+    """``.ci/lock`` strips what pip-compile writes for a locally built wheel, and nothing else."""
+    (strip,) = [line for line in (ROOT / ".ci" / "lock").read_text().splitlines() if line.startswith("sed ")]
+    compiled = "torch==2.13.0+cpu\n    # via\n    #   -c .ci/torch.txt\nnumpy==2.1.3\n"
+    (tmp_path / "constraints.txt").write_text(compiled)
+    subprocess.run(["bash", "-c", strip], cwd=tmp_path, check=True)
+    assert (tmp_path / "constraints.txt").read_text() == compiled.replace("+cpu", "")
