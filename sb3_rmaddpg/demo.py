@@ -1,12 +1,14 @@
 """The README's main job: train R-MADDPG on the simultaneous-arrival task, print and plot what it learned.
 
 ``python -m sb3_rmaddpg.demo`` trains on the batched arrival env (partial observation, 20 messages by
-default), evaluating the greedy team every ``--eval-every`` steps; then it measures the trained team, a
-random team and a scripted one (straight to the goal, silent) on the same fresh episodes and prints the
-paper's measures. It writes to ``--out``: ``learning_curve.png`` (training and greedy curves against both
+default), evaluating the greedy team every ``--eval-every`` steps; then it measures the trained team, a random
+team and a scripted one (straight to the goal, silent) on the same fresh episodes and prints, below a progress
+bar, one table of the paper's measures and a one-sentence verdict against both baselines (paired differences
+over those episodes). It writes to ``--out``: ``learning_curve.png`` (training and greedy curves against both
 baselines), ``episode.png`` (one greedy episode: trajectories, distances over time, messages),
-``summary.json`` (settings, steps and updates that really ran, wall time, every number printed) and
-SB3's ``progress.csv``. The defaults are sized for a run of minutes, not the paper's 15k-episode budget.
+``summary.json`` (settings, steps and updates that really ran, wall time, every number printed) and SB3's
+``progress.csv`` (the training tables, kept off the screen). The defaults are sized for a run of minutes, not
+the paper's 15k-episode budget.
 """
 
 import argparse
@@ -22,7 +24,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
-from sb3_rmaddpg.common.evaluation import evaluate_metrics
+from sb3_rmaddpg.common.evaluation import evaluate_metrics, paired_difference
 from sb3_rmaddpg.common.learn_plan import plan_learn, resolve_torch_threads, torch_thread_count
 from sb3_rmaddpg.envs.rendering import AGENT_COLOURS
 from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal
@@ -149,11 +151,38 @@ def plot_episode(episode: dict[str, Any], title: str, path: Path) -> None:
     plt.close(fig)
 
 
+#: The baselines as the verdict names them.
+BASELINES = {"random": "random team", "scripted": "scripted team (straight to the goal, silent)"}
 TEAM_LABELS = {
     "random": "random team",
     "scripted": "scripted: straight to goal, silent",
     "trained": "trained",
 }
+
+
+def verdict(paired: dict[str, dict[str, float]], episodes: int) -> str:
+    """One sentence: is the trained team better or worse than each baseline, or do they tie (a paired
+    difference within two standard errors of zero), and by how much."""
+
+    def against(team: str) -> str:
+        mean, error = paired[team]["mean"], paired[team]["error"]
+        name = BASELINES[team]
+        if abs(mean) <= 2 * error:
+            return f"ties with the {name} ({mean:+.3f} ± {error:.3f})"
+        return f"is {'worse' if mean > 0 else 'better'} than the {name} by {abs(mean):.3f} ± {error:.3f}"
+
+    # The paper's reward is d_0 + d_1 + |d_0 - d_1| = 2 max(d_0, d_1) per step for two agents, which walking
+    # straight to the goal minimises: the scripted team is the bar, not a weak baseline.
+    behind = paired["scripted"]["mean"] > 2 * paired["scripted"]["error"]
+    why = (
+        "; under the paper's reward walking straight is optimal, so the scripted team is the bar"
+        if behind
+        else ""
+    )
+    return (
+        f"Verdict: in team distance per step the trained team {against('random')} and {against('scripted')} "
+        f"(paired differences on the same {episodes} episodes, ± standard error){why}."
+    )
 
 
 def parse_args(argv: list[str] | None) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
@@ -199,7 +228,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         seed=args.seed,
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    model.set_logger(configure(str(args.out), ["stdout", "csv"]))
+    model.set_logger(configure(str(args.out), ["csv"]))  # the progress bar is the screen's; tables go to CSV
     curve = GreedyCurve(env_kwargs, args.eval_every, args.curve_episodes)
     started = time.perf_counter()
     model.learn(args.timesteps, callback=curve, log_interval=args.n_envs, progress_bar=True)
@@ -234,6 +263,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for name, v in results.items()
         },
         "greedy_curve": curve.points,
+        "paired_team_dist": {
+            team: dict(zip(("mean", "error"), paired_difference(results["trained"]["team_dist"], reference)))
+            for team, reference in ((t, results[t]["team_dist"]) for t in ("random", "scripted"))
+        },
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
@@ -250,6 +283,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     written = ("learning_curve.png", "episode.png", "summary.json", "progress.csv", "model.zip")
     print(f"\nwrote {', '.join(str(args.out / name) for name in written)}")
+    print(verdict(summary["paired_team_dist"], args.eval_episodes))
     return summary
 
 

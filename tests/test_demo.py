@@ -2,6 +2,9 @@
 figures, and the numbers the README and docs quote are those of its recorded run."""
 
 import json
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,6 +42,42 @@ def test_the_demo_reports_the_steps_that_ran(tmp_path, capsys):
     for name in ("learning_curve.png", "episode.png", "progress.csv", "model.zip"):
         assert (out / name).stat().st_size > 0, name
     assert json.loads((out / "summary.json").read_text()) == summary
+
+
+def test_the_demo_fits_one_screen_and_ends_with_its_verdict(tmp_path):
+    """What a person sees at 8,000 steps (stdout and stderr, as run from a shell): the progress bar, one
+    table and a last line saying how the trained team compares with both baselines, with paired errors."""
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "sb3_rmaddpg.demo", "--timesteps", "8000", "--out", str(out)]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    lines = (result.stdout + result.stderr).splitlines()
+    assert len(lines) < 60, "\n".join(lines)
+    summary = json.loads((out / "summary.json").read_text())
+    assert lines[-1] == demo.verdict(summary["paired_team_dist"], 200)
+    assert "random team" in lines[-1] and "scripted team" in lines[-1]
+
+
+@pytest.mark.parametrize(
+    ("mean", "error", "relation"),
+    [(0.3, 0.05, "is worse than the scripted team"), (-0.3, 0.05, "is better than the scripted team"),
+     (0.09, 0.05, "ties with the scripted team")],
+)  # fmt: skip
+def test_the_verdict_says_better_worse_or_ties_by_how_much(mean, error, relation):
+    """A paired difference within two standard errors of zero is a tie; otherwise the sign decides."""
+    paired = {"random": {"mean": -1.5, "error": 0.05}, "scripted": {"mean": mean, "error": error}}
+    sentence = demo.verdict(paired, 200)
+    assert "is better than the random team by 1.500 ± 0.050" in sentence
+    assert relation in sentence and f"{error:.3f}" in sentence
+    assert ("so the scripted team is the bar" in sentence) == (relation.startswith("is worse"))
+
+
+def test_demo_results_are_not_committed():
+    """The demo writes demo_results/ in the clone it runs from; git must not offer it for a commit."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    ignored = subprocess.run(["git", "check-ignore", "-q", "demo_results/summary.json"], cwd=ROOT)
+    assert ignored.returncode == 0
 
 
 def test_the_readme_quotes_the_recorded_run():

@@ -105,13 +105,3 @@ def save_returns(path: Path, results: dict[str, dict[str, np.ndarray]]) -> None:
     np.savez_compressed(
         path, **{mode: arrays["return"].astype(np.float32) for mode, arrays in results.items()}
     )
-
-
-def paired_difference(returns: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """Mean and standard error of ``returns - reference`` over paired episodes.
-
-    :param returns: ``(episodes,)``, or ``(seeds, episodes)``, averaged over seeds first: the error is then
-        over episodes of the seed-averaged learner, which leaves the seed-to-seed spread to its own column
-    """
-    difference = np.asarray(returns, dtype=float).reshape(-1, len(reference)).mean(0) - reference
-    return float(difference.mean()), float(difference.std(ddof=1) / np.sqrt(len(difference)))

@@ -20,8 +20,9 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.paper.bounds import LEVELS, RadialModel
-from benchmarks.paper.evaluation import evaluate_paired, paired_difference, summary
+from benchmarks.paper.evaluation import evaluate_paired, summary
 from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
+from sb3_rmaddpg.common.evaluation import paired_difference
 from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal, WaitForTeammate
 
 COLUMNS = (

@@ -3,7 +3,8 @@
 SB3's ``evaluate_policy`` returns episode rewards; the paper's measures are per-step ``info`` values
 (team distance, difference, messages) averaged over each episode. This runs ``evaluate_policy`` itself (its
 episode split, its recurrent state and episode starts) and gathers, through its per-env ``callback``, the
-same :class:`~sb3_rmaddpg.common.metrics.EpisodeMetrics` means as the training logs.
+same :class:`~sb3_rmaddpg.common.metrics.EpisodeMetrics` means as the training logs. Teams evaluated on
+envs seeded alike play the same episodes, which :func:`paired_difference` compares one by one.
 """
 
 from typing import Any
@@ -50,3 +51,13 @@ def evaluate_metrics(
         model, env, n_eval_episodes, deterministic, callback=record, return_episode_rewards=True, warn=False
     )
     return {key: np.asarray(values) for key, values in results.items()}
+
+
+def paired_difference(returns: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of ``returns - reference`` over paired episodes.
+
+    :param returns: ``(episodes,)``, or ``(seeds, episodes)``, averaged over seeds first: the error is then
+        over episodes of the seed-averaged learner, leaving the seed-to-seed spread to be reported apart
+    """
+    difference = np.asarray(returns, dtype=float).reshape(-1, len(reference)).mean(0) - reference
+    return float(difference.mean()), float(difference.std(ddof=1) / np.sqrt(len(difference)))
