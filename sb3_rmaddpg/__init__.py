@@ -8,7 +8,7 @@ from pathlib import Path
 from sb3_rmaddpg.common.callbacks import CheckpointCallback, latest_checkpoint
 from sb3_rmaddpg.common.vec_env import ParallelEnvToGym, make_multiagent_vec_env
 from sb3_rmaddpg.envs import make_arrival_vec_env, register_envs
-from sb3_rmaddpg.rmaddpg import MADDPG, RecurrentMADDPG
+from sb3_rmaddpg.rmaddpg import MADDPG, LstmPolicy, MlpPolicy, RecurrentMADDPG
 
 __version__ = (Path(__file__).parent / "version.txt").read_text().strip()
 
@@ -17,6 +17,8 @@ register_envs()
 __all__ = [
     "MADDPG",
     "CheckpointCallback",
+    "LstmPolicy",
+    "MlpPolicy",
     "ParallelEnvToGym",
     "RecurrentMADDPG",
     "__version__",

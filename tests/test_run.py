@@ -254,6 +254,21 @@ def test_tensorboard_log(tmp_path):
     assert events and os.path.getsize(events[0]) > 0
 
 
+@pytest.mark.parametrize("algorithm", [RecurrentMADDPG, MADDPG])
+def test_tensorboard_runs_are_named_after_the_algorithm(tmp_path, algorithm):
+    """As SB3's (``TD3_1``, ``DQN_1``): runs of different algorithms in one folder tell themselves apart."""
+    pytest.importorskip("tensorboard")
+    model = algorithm("MlpPolicy", arrival(2), tensorboard_log=str(tmp_path), policy_kwargs=TINY_NET, **TINY)
+    model.learn(20).learn(20, reset_num_timesteps=True)
+    assert sorted(path.name for path in tmp_path.iterdir()) == [f"{algorithm.__name__}_{i}" for i in (1, 2)]
+
+
+def test_the_policies_import_from_the_package():
+    from sb3_rmaddpg import LstmPolicy, MlpPolicy
+
+    assert RecurrentMADDPG.policy_aliases == {"MlpPolicy": MlpPolicy, "LstmPolicy": LstmPolicy}
+
+
 def test_eval_and_checkpoint_callbacks(tmp_path):
     model = RecurrentMADDPG("LstmPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **TINY)
     eval_env = make_multiagent_vec_env(arrival(1, seed=7))

@@ -254,12 +254,15 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 4,
-        tb_log_name: str = "run",
+        tb_log_name: str | None = None,
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMultiAgentOffPolicyAlgorithm:
         """SB3's ``learn`` on ``torch_threads`` CPU threads. ``log_interval`` counts episodes, as SB3's,
-        but dumps once per step however many intervals the envs' episodes cross together."""
+        but dumps once per step however many intervals the envs' episodes cross together.
+        ``tb_log_name`` defaults to the algorithm's class name, as SB3's (TensorBoard runs
+        ``RecurrentMADDPG_1``, ``MADDPG_1``, ...)."""
+        tb_log_name = type(self).__name__ if tb_log_name is None else tb_log_name
         with torch_thread_count(resolve_torch_threads(self.torch_threads, self.device)):
             return super().learn(
                 total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
