@@ -93,13 +93,13 @@ _PREDICT_ROWS = [
         "dict obs unknown agent",
         predict(dict_model, {**DICT_OBS, "c": np.zeros(2)}),
         TypeError,
-        r"observation must be a dict keyed by agent",
+        r"observation must be a dict keyed by agent .*; got a dict with keys \['a', 'b', 'c'\]$",
     ),
     (
         "dict obs as an array",
         predict(dict_model, np.zeros((2, 2))),
         TypeError,
-        r"observation must be a dict keyed by agent",
+        r"dict keyed by agent with keys \['a', 'b'\] .*; got ndarray of shape \(2, 2\)$",
     ),
     (
         "dict obs wrong shape",

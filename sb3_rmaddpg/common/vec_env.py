@@ -136,10 +136,13 @@ class JointSpaces:
         if self.layout == "dict":
             shapes = {a: s.shape for a, s in zip(self.agents, self.observation_spaces)}
             if not isinstance(observation, dict) or set(observation) != set(self.agents):
-                keys = sorted(observation) if isinstance(observation, dict) else None
+                if isinstance(observation, dict):
+                    got = f"a dict with keys {sorted(observation, key=str)}"
+                else:
+                    got = f"{type(observation).__name__} of shape {np.shape(observation)}"
                 raise TypeError(
-                    f"observation must be a dict keyed by agent with keys {self.agents}; got "
-                    f"{type(observation).__name__} with keys {keys}"
+                    f"observation must be a dict keyed by agent with keys {self.agents} (this env's "
+                    f"observation space is a Dict, one array per agent); got {got}"
                 )
             arrays = {a: validation.numeric(f"observation[{a!r}]", observation[a]) for a in self.agents}
         else:
