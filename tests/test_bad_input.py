@@ -188,3 +188,48 @@ def test_divergence_threshold_is_the_one_given():
     )
     with pytest.raises(FloatingPointError, match=r"larger than divergence_threshold=0.001 in absolute value"):
         model.learn(40)
+
+
+def doubts(run) -> list[str]:
+    """The messages of the UserWarnings ``run()`` gives, each shown however often it repeats."""
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        run()
+    return [str(w.message) for w in record if issubclass(w.category, UserWarning)]
+
+
+def test_a_batch_of_more_episodes_than_stored_is_said_once_naming_both():
+    """The issue's case: 25-step speaker-listener episodes, at most 40 in buffer_size=1000, batches of 512."""
+    from mpe2 import simple_speaker_listener_v4
+
+    env = simple_speaker_listener_v4.parallel_env(max_cycles=25)
+    settings = dict(batch_size=512, buffer_size=1000, learning_starts=200, train_freq=100, gradient_steps=1)
+    model = RecurrentMADDPG("MlpPolicy", env, policy_kwargs=TINY_NET, seed=0, **settings)
+    said = [m for m in doubts(lambda: model.learn(500)) if "batch_size" in m]
+    assert len(said) == 1 and model._n_updates == 3
+    assert said[0].startswith("batch_size=512 is more than the 12 episodes stored in the replay buffer")
+    assert "at most 40 of 25 steps fit in buffer_size=1,000" in said[0]
+    assert "raise buffer_size to at least 12,800 steps" in said[0]
+
+
+def test_a_batch_within_the_stored_episodes_is_not_doubted():
+    model = RecurrentMADDPG(
+        "MlpPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **{**TINY, "batch_size": 2}
+    )
+    assert not [m for m in doubts(lambda: model.learn(80)) if "batch_size" in m]
+
+
+def test_a_sequence_longer_than_the_episodes_is_said_once():
+    """sequence_length=500 with 20-step episodes samples sequences of at most 20 steps: meant only by
+    mistake, but an env whose episodes vary may mean it, so a warning."""
+    settings = {**TINY, "learning_starts": 40, "batch_size": 2}
+    model = RecurrentMADDPG(
+        "LstmPolicy", BoxTeamEnv(horizon=20), policy_kwargs=TINY_NET, sequence_length=500, seed=0, **settings
+    )
+    said = [m for m in doubts(lambda: model.learn(80)) if "sequence_length" in m]
+    assert said == [
+        "sequence_length=500 is longer than any episode stored (the longest has 20 steps): sequences stop at "
+        "their episode's end, so none is longer than 20 steps. Set sequence_length to at most the episode "
+        "length, or None for whole episodes. Said once per model."
+    ]
+    assert model.replay_buffer.sample(2).mask.shape[1] <= 20

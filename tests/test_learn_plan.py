@@ -156,7 +156,7 @@ def test_set_env_with_another_number_of_envs_says_to_load_instead():
 
 
 def test_eval_callback_on_the_batched_env_gives_no_warning(tmp_path):
-    model = tiny_model(2)
+    model = tiny_model(2, batch_size=2)  # as many episodes as are stored when training starts
     eval_env = make_arrival_vec_env(2, seed=5, max_steps=10)
     callback = EvalCallback(eval_env, eval_freq=20, n_eval_episodes=2, log_path=str(tmp_path), verbose=0)
     with warnings.catch_warnings():

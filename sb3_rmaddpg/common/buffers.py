@@ -7,6 +7,7 @@ episode's start (where a reset cut an episode short) or past the newest stored s
 ``mask == 0``.
 """
 
+import warnings
 from typing import Any, Literal
 
 import numpy as np
@@ -94,6 +95,8 @@ class RecurrentSequenceBuffer:
         )
         self._episode_length = np.zeros(n_envs, dtype=np.int64)
         self.max_episode_length = 1
+        # what sample() has warned about, so that each doubt is said once per buffer (per model)
+        self._warned: set[str] = set()
 
     @staticmethod
     def check_settings(sequence_length: int | None, hidden_state: str, burn_in: int) -> None:
@@ -218,10 +221,43 @@ class RecurrentSequenceBuffer:
             candidates = np.flatnonzero(self.episode_start[: self.size()])
             if len(candidates) == 0:
                 raise RuntimeError("The buffer holds no episode start yet; add steps before sampling")
+            self._warn_small_pool(batch_size, len(candidates))
             flat = candidates[np.random.randint(0, len(candidates), size=batch_size)]
         else:
+            self._warn_small_pool(batch_size, self.size() * self.n_envs)
             flat = np.random.randint(0, self.size() * self.n_envs, size=batch_size)
         return np.divmod(flat, self.n_envs)
+
+    def _any_episode_ended(self) -> bool:
+        """Whether a stored episode has ended, so that ``max_episode_length`` is a whole episode's."""
+        return bool(self.episode_end[: self.size()].any())
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(f"{message} Said once per model.", UserWarning, stacklevel=4)
+
+    def _warn_small_pool(self, batch_size: int, stored: int) -> None:
+        """A batch drawn from fewer episodes (or sequence starts) than it holds repeats them. A warning, not
+        an error: it passes once the buffer holds more, and repeats are what replay with replacement does."""
+        if batch_size <= stored or "batch_size" in self._warned:
+            return
+        capacity = self.buffer_size * self.n_envs
+        if self.sequence_length is None:
+            length, unit = self.max_episode_length, "episodes"
+            fit = self.buffer_size // length * self.n_envs
+            seen = "" if self._any_episode_ended() else " so far"
+            room = f"at most {fit:,} of {length} steps{seen} fit in buffer_size={capacity:,}"
+        else:
+            length, unit, fit = 1, "sequence starts (steps)", capacity
+            room = f"buffer_size={capacity:,}"
+        fix = "raise buffer_size" if fit < batch_size else "raise learning_starts"
+        self._warn_once(
+            "batch_size",
+            f"batch_size={batch_size} is more than the {stored:,} {unit} stored in the replay buffer "
+            f"({room}), so every batch repeats them: lower batch_size or {fix} to at least "
+            f"{batch_size * length:,} steps.",
+        )
 
     def sample(self, batch_size: int) -> RecurrentSequenceSamples:
         """``batch_size`` sequences (drawn with replacement) of ``burn_in + sequence_length`` steps, or whole
@@ -229,12 +265,22 @@ class RecurrentSequenceBuffer:
         if self.size() == 0:
             raise RuntimeError("Cannot sample from an empty buffer")
         validation.require(
-            self.max_episode_length > self.burn_in or not self.episode_end[: self.size()].any(),
+            self.max_episode_length > self.burn_in or not self._any_episode_ended(),
             "burn_in",
             self.burn_in,
             f"below the episode length (the longest episode stored has {self.max_episode_length} steps): "
             "every step of a shorter episode is burn-in, none is left to learn from",
         )
+        longest = self.max_episode_length
+        too_long = self.sequence_length is not None and self.sequence_length > longest
+        if too_long and "sequence_length" not in self._warned and self._any_episode_ended():
+            # A warning: episode lengths may vary, and a longer episode would use the whole length.
+            self._warn_once(
+                "sequence_length",
+                f"sequence_length={self.sequence_length} is longer than any episode stored (the longest has "
+                f"{longest} steps): sequences stop at their episode's end, so none is longer than {longest} "
+                "steps. Set sequence_length to at most the episode length, or None for whole episodes.",
+            )
         rows, envs = self._starts(batch_size)
         steps = (
             self.max_episode_length if self.sequence_length is None else self.burn_in + self.sequence_length
