@@ -5,6 +5,7 @@ The catalogue of bad inputs (with the exception and the message each must give) 
 ``bad_inputs_use.py``; ``benchmarks/bad_input_table.py`` runs the same cases into a table.
 """
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -233,3 +234,20 @@ def test_a_sequence_longer_than_the_episodes_is_said_once():
         "length, or None for whole episodes. Said once per model."
     ]
     assert model.replay_buffer.sample(2).mask.shape[1] <= 20
+
+
+@pytest.mark.parametrize("device", ["cuda", "cuda:0", th.device("cuda")])
+def test_cuda_without_a_gpu_warns_and_trains_on_the_cpu(monkeypatch, tmp_path, device):
+    """SB3 falls back to the CPU silently; a warning (not a refusal: the same script may run where a GPU
+    is), once per model, at construction and at load."""
+    monkeypatch.setattr(th.cuda, "is_available", lambda: False)
+    match = f"device={str(device)!r} is asked for but CUDA is not available here: the model trains on the CPU"
+    with pytest.warns(UserWarning, match=re.escape(match)) as record:
+        model = RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, device=device)
+    assert model.device.type == "cpu" and len([w for w in record if "CUDA" in str(w.message)]) == 1
+    model.save(tmp_path / "model")
+    with pytest.warns(UserWarning, match=re.escape(match)):
+        RecurrentMADDPG.load(tmp_path / "model", device=device)
+    assert not [
+        m for m in doubts(lambda: RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), device="cpu")) if "CUDA" in m
+    ]

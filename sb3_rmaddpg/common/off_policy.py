@@ -13,6 +13,7 @@ it, as sb3-contrib's RecurrentPPO). Saves that never leave a half-written file, 
 replay-buffer files of the stored steps are :class:`~sb3_rmaddpg.common.save_util.SaveLoadMixin`'s.
 """
 
+import warnings
 from collections import deque
 from typing import Any, ClassVar, TypeVar
 
@@ -55,6 +56,23 @@ _PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_last_dump_timesteps")
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
 )
+
+
+def _warn_without_cuda(device: th.device | str) -> None:
+    """SB3 trains on the CPU when CUDA is asked for and absent, without a word; say it (construction and
+    ``load`` both pass here, so once per model)."""
+    try:
+        asked = th.device(device) if device != "auto" else None
+    except (RuntimeError, TypeError):
+        return  # SB3 names a malformed device itself
+    if asked is not None and asked.type == "cuda" and not th.cuda.is_available():
+        warnings.warn(
+            f"device={str(device)!r} is asked for but CUDA is not available here: the model trains on the "
+            "CPU. Pass device='auto' (or 'cpu') to say so, or check the torch build (torch.version.cuda "
+            f"is {th.version.cuda}).",
+            UserWarning,
+            stacklevel=4,
+        )
 
 
 class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
@@ -122,6 +140,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         seed = validation.integer("seed", seed, minimum=0, none_ok=True)
         validation.boolean("monitor_wrapper", monitor_wrapper)
         policy_kwargs = validation.keywords("policy_kwargs", policy_kwargs)
+        _warn_without_cuda(device)
         if env is not None:
             env = make_multiagent_vec_env(
                 env, n_envs, seed, vec_env_cls, env_kwargs, monitor_wrapper=monitor_wrapper
