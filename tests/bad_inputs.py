@@ -225,6 +225,18 @@ class JointEnv(gym.Env):
 BOX2 = spaces.Box(-1.0, 1.0, shape=(2, 3), dtype=np.float32)
 
 
+class WrongShapeParallelEnv(TinyParallelEnv):
+    """Agent ``b``'s observations after a step are (3,), where its space declares (2,)."""
+
+    def step(self, actions):
+        obs, *rest = super().step(actions)
+        return {**obs, "b": np.zeros(3, np.float32)}, *rest
+
+
+def wrong_shape(obs_shape: tuple[int, ...]) -> JointEnv:
+    return JointEnv(BOX2, spaces.MultiDiscrete([2, 2]), obs=np.zeros(obs_shape, np.float32))
+
+
 def construct(env: Any, **kwargs: Any) -> Callable:
     return lambda: RecurrentMADDPG("LstmPolicy", env, policy_kwargs=TINY_NET, **{**TINY, **kwargs})
 
@@ -369,6 +381,33 @@ _ENVS_ROWS = [
         lambda: construct(TinyParallelEnv(drop_agent_at=3))().learn(20),
         RuntimeError,
         r"Agents changed during an episode: \['b'\] ended while",
+    ),
+    (
+        "observations (2, 4) where (2, 3) is declared",
+        lambda: construct(wrong_shape((2, 4)))().learn(4),
+        ValueError,
+        r"The observation of agent_0 at reset has shape \(4,\) where the env's observation_space declares "
+        r"\(3,\)",
+    ),
+    (
+        "observations (2, 4) from a callable's envs",
+        lambda: construct(lambda: wrong_shape((2, 4)), n_envs=2)().learn(4),
+        ValueError,
+        r"The observation of agent_0 at reset has shape \(4,\)",
+    ),
+    (
+        "observations of 3 agents where 2 are declared",
+        lambda: construct(wrong_shape((3, 3)))().learn(4),
+        ValueError,
+        r"observation at reset has shape \(3, 3\) where its observation_space declares \(2, 3\) "
+        r"\(2 agents of \(3,\)\)",
+    ),
+    (
+        "a PettingZoo agent's observation not its space's shape",
+        lambda: construct(WrongShapeParallelEnv())().learn(4),
+        ValueError,
+        r"The observation of b after a step has shape \(3,\) where the env's observation_space declares "
+        r"\(2,\)",
     ),
     (
         "episodic train_freq with 2 envs",

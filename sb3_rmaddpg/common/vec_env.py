@@ -18,7 +18,7 @@ observations side by side, in agent order.
 import warnings
 from collections.abc import Callable
 from functools import partial
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -244,6 +244,53 @@ def _split_joint(observation_space: spaces.Space, action_space: spaces.Space) ->
     return obs_spaces, act_spaces
 
 
+def check_observation_shape(observation: Any, space: spaces.Space, when: str) -> None:
+    """A ValueError naming the agent, its observation's shape and the declared one, where an env's
+    observation does not have its observation space's shapes (SB3 would fail later, copying it into its
+    buffers, with numpy's "could not broadcast input array from shape ...")."""
+    if isinstance(space, spaces.Dict):
+        received = {agent: np.shape(observation[agent]) for agent in space.spaces}
+        declared = {agent: sub.shape for agent, sub in space.spaces.items()}
+    else:
+        shape = np.shape(observation)
+        if shape == space.shape:
+            return
+        declared = {f"agent_{i}": space.shape[1:] for i in range(space.shape[0])}
+        if len(shape) != len(space.shape) or shape[0] != space.shape[0]:
+            raise ValueError(
+                f"The env's observation {when} has shape {shape} where its observation_space declares "
+                f"{space.shape} ({space.shape[0]} agents of {space.shape[1:]}): fix the observation or the "
+                "observation_space"
+            )
+        received = dict.fromkeys(declared, shape[1:])
+    for agent, got in received.items():
+        if got != declared[agent]:
+            raise ValueError(
+                f"The observation of {agent} {when} has shape {got} where the env's observation_space "
+                f"declares {declared[agent]}: fix the observation or the observation_space"
+            )
+
+
+class ObservationShapeCheck(gym.Wrapper):
+    """Checks every observation's shape against the env's observation space
+    (:func:`check_observation_shape`), so that a mismatch names the agent and both shapes."""
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        check_observation_shape(obs, self.observation_space, "at reset")
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        check_observation_shape(obs, self.observation_space, "after a step")
+        return obs, reward, terminated, truncated, info
+
+
+def _checked(env: gym.Env) -> gym.Env:
+    """``env`` with its observations' shapes checked; the PettingZoo adapter checks its own."""
+    return env if isinstance(env.unwrapped, ParallelEnvToGym) else ObservationShapeCheck(env)
+
+
 class ParallelEnvToGym(gym.Env):
     """A PettingZoo ``ParallelEnv`` seen as one Gymnasium env with ``Dict`` spaces keyed by agent.
 
@@ -286,6 +333,7 @@ class ParallelEnvToGym(gym.Env):
         super().reset(seed=seed)
         obs, infos = self.env.reset(seed=seed, options=options)
         self._check_agents(obs, "at reset")
+        check_observation_shape(obs, self.observation_space, "at reset")
         return {agent: obs[agent] for agent in self.agents}, self._merge_infos(infos)
 
     def step(self, action: dict[str, Any]) -> tuple[dict, float, bool, bool, dict]:
@@ -303,6 +351,7 @@ class ParallelEnvToGym(gym.Env):
             )
         obs, rewards, terminations, truncations, infos = self.env.step(action)
         self._check_agents(obs, "in step")
+        check_observation_shape(obs, self.observation_space, "after a step")
         done = [bool(terminations[agent] or truncations[agent]) for agent in self.agents]
         if any(done) and not all(done):
             finished = sorted(agent for agent, value in zip(self.agents, done) if value)
@@ -347,7 +396,7 @@ def as_gym_env(env: Any) -> gym.Env:
 
 
 def _build_env(factory: Callable[..., Any], **kwargs: Any) -> gym.Env:
-    return as_gym_env(factory(**kwargs))
+    return _checked(as_gym_env(factory(**kwargs)))
 
 
 def make_multiagent_vec_env(
@@ -386,7 +435,7 @@ def make_multiagent_vec_env(
             env_kwargs=env_kwargs,
             vec_env_cls=vec_env_cls,
             vec_env_kwargs=vec_env_kwargs,
-            wrapper_class=None,
+            wrapper_class=_checked if isinstance(env, str) else None,  # a callable's envs are checked already
         )
     else:
         if n_envs != 1:
@@ -396,7 +445,8 @@ def make_multiagent_vec_env(
         instance = as_gym_env(env)
         if monitor_wrapper and not isinstance(instance, Monitor):
             instance = Monitor(instance)
-        venv = DummyVecEnv([lambda: instance])
+        checked = _checked(instance)
+        venv = DummyVecEnv([lambda: checked])
     JointSpaces(venv.observation_space, venv.action_space)  # fail early, naming the problem
     if monitor_wrapper and not is_vecenv_wrapped(venv, VecMonitor) and not any(venv.env_is_wrapped(Monitor)):
         venv = VecMonitor(venv)
