@@ -2,6 +2,7 @@
 
 import math
 import tempfile
+import zipfile
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -190,11 +191,23 @@ PREDICT = [Case("predict", *row) for row in _PREDICT_ROWS]
 
 @cache
 def files() -> Path:
-    """A folder with a saved R-MADDPG, an SB3 TD3, random bytes and an empty file."""
+    """A folder with a saved R-MADDPG, its first half, a copy without its weights, a copy with a damaged
+    member, an SB3 TD3, random bytes and an empty file."""
     from stable_baselines3 import TD3
 
     folder = Path(tempfile.mkdtemp(prefix="bad-input-"))
     RecurrentMADDPG("LstmPolicy", arrival(2), policy_kwargs=TINY_NET).save(folder / "rmaddpg.zip")
+    saved = (folder / "rmaddpg.zip").read_bytes()
+    (folder / "half.zip").write_bytes(saved[: len(saved) // 2])
+    with zipfile.ZipFile(folder / "rmaddpg.zip") as archive:
+        with zipfile.ZipFile(folder / "no_policy.zip", "w") as copy:
+            for member in archive.infolist():
+                if member.filename != "policy.pth":
+                    copy.writestr(member, archive.read(member))
+        data = archive.getinfo("data")
+    flipped = bytearray(saved)  # one byte of the "data" member (stored uncompressed) changed
+    flipped[data.header_offset + 30 + len(data.filename) + 5] ^= 0xFF
+    (folder / "flipped.zip").write_bytes(bytes(flipped))
     TD3("MlpPolicy", "Pendulum-v1", buffer_size=10).save(folder / "td3.zip")
     (folder / "random.zip").write_bytes(np.random.default_rng(0).bytes(2000))
     (folder / "empty.zip").write_bytes(b"")
@@ -234,13 +247,31 @@ _LOAD_ROWS = [
         "random bytes",
         load(RecurrentMADDPG, "random.zip"),
         ValueError,
-        r"Cannot load a RecurrentMADDPG from .*random.zip",
+        r"Cannot load a RecurrentMADDPG from .*random.zip: not a complete zip file: truncated or corrupt",
     ),
     (
         "empty file",
         load(RecurrentMADDPG, "empty.zip"),
         ValueError,
-        r"Cannot load a RecurrentMADDPG from .*empty.zip",
+        r"Cannot load a RecurrentMADDPG from .*empty.zip: not a complete zip file: truncated or corrupt",
+    ),
+    (
+        "zip cut in half",
+        load(RecurrentMADDPG, "half.zip"),
+        ValueError,
+        r"Cannot load a RecurrentMADDPG from .*half.zip: truncated or corrupt: it has no 'data' member",
+    ),
+    (
+        "zip without policy.pth",
+        load(RecurrentMADDPG, "no_policy.zip"),
+        ValueError,
+        r"Cannot load a RecurrentMADDPG from .*no_policy.zip: the zip has no 'policy.pth' member",
+    ),
+    (
+        "zip with a damaged member",
+        load(RecurrentMADDPG, "flipped.zip"),
+        ValueError,
+        r"Cannot load a RecurrentMADDPG from .*flipped.zip: corrupt: its member 'data' fails the zip's CRC",
     ),
     (
         "env with other spaces",

@@ -190,6 +190,50 @@ def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> Recu
     return buffer
 
 
+#: The members without which a model zip cannot load: SB3's "data" (settings and spaces) and the weights.
+MODEL_MEMBERS = ("data", "policy.pth")
+
+
+def check_model_zip(path: PathOrFile) -> None:
+    """Raise a ``ValueError`` saying why ``path`` is no loadable model zip: not a zip, truncated or corrupt
+    (a damaged directory or member), or missing a member of :data:`MODEL_MEMBERS` (named).
+
+    A zip cut short loses its directory, which sits at the end; zipfile may then find the directory of the
+    last complete ``.pth`` member (itself a zip) and read it as the model's, hence the check for ``data``.
+    """
+    if not isinstance(path, (str, pathlib.Path)) and not path.seekable():
+        return  # a stream is read once, by SB3
+    start = None if isinstance(path, (str, pathlib.Path)) else path.tell()
+    source = _existing(path, ".zip") if start is None else path
+    try:
+        with zipfile.ZipFile(source) as archive:
+            names = archive.namelist()
+            damaged = archive.testzip() if set(MODEL_MEMBERS) <= set(names) else None
+    except (zipfile.BadZipFile, OSError, EOFError) as error:
+        raise ValueError(f"not a complete zip file: truncated or corrupt ({error})") from error
+    finally:
+        if start is not None:
+            path.seek(start)
+    if "data" not in names:
+        raise ValueError(
+            "truncated or corrupt: it has no 'data' member, so it is a model zip cut short (its directory, "
+            "at the end, is lost) or no zip written by save()"
+        )
+    if "policy.pth" not in names:
+        raise ValueError(
+            f"the zip has no 'policy.pth' member (the networks' weights), only {names}: saved with "
+            "exclude=['policy'], or damaged"
+        )
+    if damaged is not None:
+        raise ValueError(f"corrupt: its member {damaged!r} fails the zip's CRC check")
+
+
+def _existing(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
+    """``path``, or ``path`` with ``suffix`` added where only that exists (as SB3's ``open_path``)."""
+    path = pathlib.Path(path)
+    return path if path.is_file() else pathlib.Path(f"{path}{suffix}")
+
+
 class SaveLoadMixin:
     """SB3's ``save``/``load`` for :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
     (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``), and its replay-buffer files."""
@@ -229,6 +273,7 @@ class SaveLoadMixin:
             if not any(p.is_file() for p in candidates):
                 raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
         try:
+            check_model_zip(path)
             return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except (
             ValueError,
