@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import supersuit as ss
 import torch as th
-from conftest import TINY, TINY_NET, VARIANTS, BoxTeamEnv, arrival, params_of
-from mpe2 import simple_reference_v3, simple_speaker_listener_v4, simple_spread_v4
+from conftest import TINY, TINY_NET, VARIANTS, BoxTeamEnv, CountingEnv, arrival, params_of
+from mpe2 import simple_adversary_v3, simple_reference_v3, simple_speaker_listener_v4, simple_spread_v4
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -208,6 +208,36 @@ def test_logger_records_per_agent_losses_rewards_and_info_metrics():
     assert np.isfinite(last["train/critic_loss_agent_0"])
     mean_critic = (last["train/critic_loss_agent_0"] + last["train/critic_loss_agent_1"]) / 2
     assert last["train/critic_loss"] == pytest.approx(mean_critic, rel=1e-5)
+
+
+def test_each_agents_return_is_logged_where_the_env_gives_its_own_reward():
+    """CountingEnv gives agent i the reward (i + 1) * t: returns 15 and 30 over 5 steps, against SB3's
+    ep_rew_mean of the env's reward (t: 15). A team reward alone adds no per-agent keys."""
+    model = RecurrentMADDPG("MlpPolicy", CountingEnv(horizon=5), policy_kwargs=TINY_NET, seed=0, **TINY)
+    writer = RecordingWriter()
+    model.set_logger(Logger(folder=None, output_formats=[writer]))
+    model.learn(10, log_interval=2)
+    last = writer.records[-1]
+    assert (last["rollout/ep_rew_mean_agent_0"], last["rollout/ep_rew_mean_agent_1"]) == (15, 30)
+    assert last["rollout/ep_rew_mean"] == 15
+
+    model = RecurrentMADDPG("MlpPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **TINY)
+    model.set_logger(Logger(folder=None, output_formats=[writer := RecordingWriter()]))
+    model.learn(40, log_interval=2)
+    assert not [key for key in set().union(*writer.records) if key.startswith("rollout/ep_rew_mean_")]
+
+
+def test_competing_agents_returns_are_logged_apart():
+    """simple_adversary: the adversary's reward is the others' with the sign turned, so their mean (SB3's
+    ep_rew_mean) says little; each agent's return is logged under its PettingZoo name."""
+    env = simple_adversary_v3.parallel_env(max_cycles=10)
+    model = RecurrentMADDPG("MlpPolicy", env, policy_kwargs=TINY_NET, seed=0, **TINY)
+    model.set_logger(Logger(folder=None, output_formats=[writer := RecordingWriter()]))
+    model.learn(20, log_interval=2)
+    last = writer.records[-1]
+    returns = {agent: last[f"rollout/ep_rew_mean_{agent}"] for agent in ("adversary_0", "agent_0", "agent_1")}
+    assert returns["agent_0"] == returns["agent_1"] != returns["adversary_0"]
+    assert last["rollout/ep_rew_mean"] == pytest.approx(np.mean(list(returns.values())), rel=1e-5)
 
 
 def test_info_metric_is_the_episode_mean():

@@ -51,7 +51,7 @@ from sb3_rmaddpg.common.type_aliases import RNNStates
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 
 #: attributes that live only within one run, never saved
-_PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_last_dump_timesteps")
+_PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_agent_returns", "_last_dump_timesteps")
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
@@ -172,6 +172,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         self._last_dump_timesteps: int | None = None
         self._rnn_states: RNNStates | None = None
         self._episode_metrics = EpisodeMetrics(0)
+        self._agent_returns = np.zeros((0, 0))
         self.ep_metric_buffer: dict[str, deque] = {}
         if _init_setup_model:
             self._setup_model()
@@ -262,6 +263,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         if env_reset or self._rnn_states is None:
             self._rnn_states = self.policy.initial_state(self.n_envs)
             self._episode_metrics = EpisodeMetrics(self.n_envs)
+            self._agent_returns = np.zeros((self.n_envs, self.policy.joint.n_agents))
         if reset_num_timesteps:
             self.ep_metric_buffer = {}
             self._last_dump_timesteps = None
@@ -339,14 +341,16 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
                     num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
                 )
 
+            agent_rewards = joint.agent_rewards(rewards, infos)
             self._update_info_buffer(infos, dones)
             self._update_info_metrics(infos, dones)
+            self._update_agent_returns(agent_rewards, infos, dones)
             truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
             replay_buffer.add(
                 obs,
                 joint.next_observations(joint.flatten_obs(new_obs), dones, infos),
                 encoding.cpu().numpy(),
-                joint.agent_rewards(rewards, infos),
+                agent_rewards,
                 terminated=dones & ~truncated,
                 episode_end=dones,
                 episode_start=self._last_episode_starts,
@@ -372,6 +376,21 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
             for key, mean in episode.means.items():
                 self._record_metric(key, mean)
                 self._record_metric(f"{key}_last", episode.last[key])
+
+    def _update_agent_returns(
+        self, agent_rewards: np.ndarray, infos: list[dict[str, Any]], dones: np.ndarray
+    ) -> None:
+        """Sum each agent's own reward over its episode and keep it as ``ep_rew_mean_<agent>`` (logged as
+        ``rollout/ep_rew_mean_<agent>`` beside SB3's ``ep_rew_mean`` of the env's reward), where the env
+        reports per-agent rewards: in a competitive env the agents' returns differ, and their mean hides
+        it."""
+        if not infos or "agent_rewards" not in infos[0]:
+            return
+        self._agent_returns += agent_rewards
+        for env in np.flatnonzero(dones):
+            for agent, value in zip(self.policy.joint.agents, self._agent_returns[env]):
+                self._record_metric(f"ep_rew_mean_{agent}", value)
+            self._agent_returns[env] = 0.0
 
     def _record_metric(self, key: str, value: float) -> None:
         buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))
