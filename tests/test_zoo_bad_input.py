@@ -61,6 +61,11 @@ TUNE_CASES = {
     "env unknown id": (["--env", "CartPole-v2"], "--env", "closest: ['CartPole-v1'"),
     "env unknown module": (["--env", "mpe2.simple_spred_v4"], "--env", "nor a PettingZoo module"),
     "env single agent": (["--env", "CartPole-v1"], "--env", "'CartPole-v1': Not a multi-agent env"),
+    "env single agent, with kwargs it does not take": (
+        ["--env", "CartPole-v1", "--env-kwargs", "max_steps:50"],
+        "--env",
+        "'CartPole-v1': Not a multi-agent env",  # the env's own fault first, not the kwargs'
+    ),
     "env aec": (["--env", "mpe2.simple_spread_v4:env"], "--env", "PettingZoo AEC envs are not supported"),
     "env not an env": (["--env", "os:getcwd"], "--env", "Unsupported env str"),
     "env empty": (["--env", ""], "--env", "empty; expected a name"),

@@ -1,7 +1,6 @@
 """What ``tune``, ``train`` and ``compare_defaults`` share: algorithms by name, the hyperparameter files,
 envs named on the command line, and Optuna storages with their orphaned trials."""
 
-import contextlib
 import difflib
 import importlib
 import inspect
@@ -143,15 +142,18 @@ def check_env(env: ZooEnv, env_kwargs: dict[str, Any]) -> list[str]:
     try:
         probe = env.make(1, 0, env_kwargs)
     except Exception as error:
-        option = "--env"
+        option, cause = "--env", error
         if env_kwargs:
-            with contextlib.suppress(Exception), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                env.make(1, 0, {}).close()
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    env.make(1, 0, {}).close()
                 option = "--env-kwargs"  # the env works without them
+            except Exception as plain_error:
+                cause = plain_error  # the env itself fails (a single-agent env, say): that comes first
         given = env_kwargs if option == "--env-kwargs" else env.name
-        kind = "" if isinstance(error, ValueError) else f"{type(error).__name__}: "
-        raise ValueError(f"{option}: {given!r}: {kind}{error}") from error
+        kind = "" if isinstance(cause, ValueError) else f"{type(cause).__name__}: "
+        raise ValueError(f"{option}: {given!r}: {kind}{cause}") from error
     try:
         return info_metric_keys(probe)
     finally:
