@@ -78,6 +78,7 @@ setup(
         "console_scripts": [
             "rmaddpg-zoo-tune = sb3_rmaddpg.zoo.tune:console",
             "rmaddpg-zoo-train = sb3_rmaddpg.zoo.train:console",
+            "rmaddpg-zoo-enjoy = sb3_rmaddpg.zoo.enjoy:console",
         ]
     },
     python_requires=">=3.10",

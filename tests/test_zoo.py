@@ -153,6 +153,36 @@ def test_diverging_and_crashing_trials_do_not_stop_the_study(
     assert "Parameter importances skipped: 1 complete trial(s), 2 needed" in out
 
 
+def test_a_new_study_is_announced_once_and_reported_beside_its_journal(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Optuna says "A new study created" when the study is made; opening it a second time in the same run
+    added "Using an existing study". The report lands beside the journal file the command was given, in a
+    folder of its name, and the command says where."""
+    journal = tmp_path / "studies" / "tiny.log"
+    with caplog.at_level(
+        "INFO", logger="optuna"
+    ):  # pytest's handler joins Optuna's (which does not propagate)
+        _, out = run_tune("--storage", str(journal), "--study-name", "tiny", "--n-trials", "1")
+    said = [record.getMessage() for record in caplog.records if "study" in record.getMessage()]
+    assert len(said) == 1 and said[0].startswith("A new study created"), said
+    report = tmp_path / "studies" / "tiny"
+    assert f"Report of study 'tiny' in {report}/: trials.csv, optimization_history.png" in out
+    assert (report / "trials.csv").is_file() and not (tmp_path / "logs").exists()
+
+
+def test_an_entrys_env_kwargs_are_the_base_of_the_command_lines(tmp_path: Path) -> None:
+    """As in rl-zoo's files, an entry may hold env_kwargs; --env-kwargs is laid over them."""
+    conf = tmp_path / "conf.yml"
+    entry = {"n_timesteps": 160, "n_envs": 2, "learning_starts": 40, "batch_size": 4, "train_freq": 20}
+    conf.write_text(yaml.safe_dump({ENV_ID: {**entry, "env_kwargs": {"max_steps": 20, "comm_budget": 3}}}))
+    args = train.parse_args(["--conf-file", str(conf), "--env-kwargs", "comm_budget:5"])
+    assert args.env_kwargs == {"max_steps": 20, "comm_budget": 5} and "env_kwargs" not in args.base
+    conf.write_text(yaml.safe_dump({ENV_ID: {**entry, "env_kwargs": [20]}}))
+    with pytest.raises(SystemExit):
+        train.parse_args(["--conf-file", str(conf)])
+
+
 def run_workers(storage: str, tmp_path: Path, max_total: int, *args: str) -> optuna.Study:
     """Two ``python -m zoo.tune`` processes on one study at once, each with its own log folder (as on
     two machines), each allowed all the trials, the study capped at ``max_total``."""

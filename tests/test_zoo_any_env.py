@@ -14,11 +14,12 @@ import time
 from pathlib import Path
 
 import optuna
+import pandas as pd
 import pytest
 import yaml
 from optuna.trial import TrialState
 
-from sb3_rmaddpg.zoo import train, tune, utils, worker
+from sb3_rmaddpg.zoo import enjoy, train, tune, utils, worker
 from sb3_rmaddpg.zoo.utils import fail_orphaned_trials, make_storage
 
 pytest.importorskip("mpe2", reason="the mpe2 tasks come with the extra: pip install -e '.[extra]'")
@@ -54,21 +55,42 @@ def test_tune_and_train_an_mpe2_task(tmp_path: Path) -> None:
         assert trial.user_attrs["hyperparams"]["n_envs"] == 2
     assert study.user_attrs["config"]["env"] == SPREAD
     assert "with entry 'default', up to 2 trial(s) here of 200 timesteps" in out
-    assert yaml.safe_load(out[out.index(f"{SPREAD}:") :].split("\n\n")[0])[SPREAD]["batch_size"] == 4
+    entry = yaml.safe_load(out[out.index(f"{SPREAD}:") :].split("\n\n")[0])[SPREAD]
+    assert entry["batch_size"] == 4 and entry["env_kwargs"] == {"N": 2, "max_cycles": 10}
+    # the file's entry says 100,000 steps; the trials ran --n-timesteps 200 (whole rollouts of 20 steps)
+    study_dir = tmp_path / "rmaddpg" / "studies" / study.study_name
+    assert f"Report of study {study.study_name!r} in {study_dir}/: trials.csv" in out
+    csv = pd.read_csv(study_dir / "trials.csv")
+    assert list(csv["user_attrs_timesteps_run"]) == [200, 200]
+    assert all(yaml.safe_load(h)["n_timesteps"] == 200 for h in csv["user_attrs_hyperparams"])
 
-    journal = next(tmp_path.glob("rmaddpg/studies/*/journal.log"))
-    run, _ = quietly(
+    journal = study_dir / "journal.log"
+    run, out = quietly(
         train.main,
         [
             *("--env", SPREAD, "--env-kwargs", "N:2", "max_cycles:10", "--n-timesteps", "80"),
-            *("--trial-id", "1", "--storage", str(journal), "--study-name", study.study_name),
+            *("--trial-id", "best", "--storage", str(journal), "--study-name", study.study_name),
             *("--eval-freq", "40", "--eval-episodes", "2", "--log-folder", str(tmp_path), "-v", "0"),
         ],
     )
+    best = study.best_trial
+    assert f"Best trial of study {study.study_name!r}: {best.number}" in out and "Note:" not in out
     config = yaml.safe_load((run / "config.yml").read_text())
-    assert config["learning_rate"] == study.trials[1].params["learning_rate"]
+    assert config["learning_rate"] == best.params["learning_rate"] and config["n_timesteps"] == 80
     model = utils.ALGOS["rmaddpg"].load(run / f"{SPREAD}.zip")
     assert model.policy.joint.agents == ["agent_0", "agent_1"]
+
+    # enjoy finds the latest run and its env kwargs, plays it greedily and saves the frames
+    gif = tmp_path / "spread.gif"
+    episodes, out = quietly(enjoy.main, ["--env", SPREAD, "-f", str(tmp_path), "-n", "2", "--gif", str(gif)])
+    assert f"{run / SPREAD}.zip: 2 episode(s) of {SPREAD} with env_kwargs {{'N': 2, 'max_cycles': 10}}" in out
+    assert [episode["length"] for episode in episodes] == [10, 10]
+    for k, episode in enumerate(episodes):
+        assert set(episode["agent_returns"]) == {"agent_0", "agent_1"}
+        assert f"episode {k}: return {episode['return']:.3f}, 10 steps; agent_0 " in out
+    assert gif.read_bytes().startswith(b"GIF8")
+    again, _ = quietly(enjoy.main, ["--env", SPREAD, "-f", str(tmp_path), "-n", "2", "--exp-id", "1"])
+    assert again == episodes  # greedy play on the same seeded episodes
 
 
 def test_the_installed_command_runs_from_another_folder(tmp_path: Path) -> None:

@@ -4,9 +4,11 @@ opening it can tell (a database that does not answer), a non-zero exit naming th
 
 from pathlib import Path
 
+import optuna
 import pytest
 
-from sb3_rmaddpg.zoo import train, tune
+from sb3_rmaddpg.zoo import enjoy, train, tune
+from sb3_rmaddpg.zoo.utils import make_storage
 
 TUNE_CASES = {
     "n-trials zero": (["--n-trials", "0"], "--n-trials", "0 is out of range; expected an integer >= 1"),
@@ -111,7 +113,12 @@ TUNE_CASES = {
 }
 
 TRAIN_CASES = {
-    "trial-id negative": (["--trial-id", "-1"], "--trial-id", "expected an integer >= 0"),
+    "trial-id negative": (["--trial-id", "-1"], "--trial-id", "expected an integer >= 0 or 'best'"),
+    "trial-id a word": (
+        ["--trial-id", "last"],
+        "--trial-id",
+        "'last' is not an integer; expected an integer",
+    ),
     "trial-id alone": (["--trial-id", "3"], "--trial-id", "needs both --storage and --study-name"),
     "storage without trial-id": (["--storage", "study.log"], "--storage", "only used with --trial-id"),
     "eval-freq zero": (["--eval-freq", "0"], "--eval-freq", "0 is out of range"),
@@ -194,3 +201,42 @@ def test_train_names_a_study_that_is_not_in_the_storage(tmp_path: Path) -> None:
     with pytest.raises(SystemExit, match=r"--study-name 'nope': no such study in --storage; it has \[\]"):
         train.main(argv)
     assert not (tmp_path / "rmaddpg").exists()  # no run folder for a run that cannot start
+
+
+def test_train_best_of_a_study_without_a_complete_trial_exits_naming_it(tmp_path: Path) -> None:
+    journal = str(tmp_path / "empty.log")
+    optuna.create_study(study_name="none_yet", storage=make_storage(journal))
+    argv = [
+        "--trial-id",
+        "best",
+        "--storage",
+        journal,
+        "--study-name",
+        "none_yet",
+        "--log-folder",
+        str(tmp_path),
+    ]
+    with pytest.raises(SystemExit, match="--trial-id best: study 'none_yet' has no complete trial yet"):
+        train.main(argv)
+    assert not (tmp_path / "rmaddpg").exists()
+
+
+ENJOY_CASES = {
+    "no runs": (["--folder", "{tmp}"], "--folder", "no model at {tmp}/rmaddpg/sb3_rmaddpg-Simul"),
+    "no such model": (["--model", "{tmp}/nothing.zip"], "--model", "no file at {tmp}/nothing.zip"),
+    "exp-id negative": (["--exp-id", "-1"], "--exp-id", "-1 is out of range"),
+    "n-episodes zero": (["-n", "0"], "-n/--n-episodes", "0 is out of range"),
+    "env unknown": (["--env", "CartPole-v2"], "--env", "closest: ['CartPole-v1'"),
+}
+
+
+@pytest.mark.parametrize(("argv", "option", "message"), ENJOY_CASES.values(), ids=ENJOY_CASES.keys())
+def test_enjoy_refuses(argv, option, message, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    argv = [arg.format(tmp=tmp_path) for arg in argv]
+    assert_refused(enjoy.parse_args, argv, option, message.format(tmp=tmp_path), capsys)
+
+
+def test_enjoy_names_the_runs_there_when_the_exp_id_is_not_one(tmp_path: Path, capsys) -> None:
+    (tmp_path / "rmaddpg" / "sb3_rmaddpg-SimultaneousArrival-v0_1").mkdir(parents=True)
+    message = "runs of sb3_rmaddpg/SimultaneousArrival-v0 there: ['sb3_rmaddpg-SimultaneousArrival-v0_1']"
+    assert_refused(enjoy.parse_args, ["-f", str(tmp_path), "--exp-id", "3"], "--exp-id", message, capsys)

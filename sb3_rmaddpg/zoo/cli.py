@@ -236,7 +236,6 @@ def finish_run_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         parser.error(f"argument --env: {error}")
     try:
         check_hyperparams(args.algo, args.hyperparams, "--hyperparams")
-        args.metrics = check_env(args.env, args.env_kwargs)
     except ValueError as error:  # messages that start with the option at fault
         parser.error(f"argument {error}")
     try:
@@ -245,3 +244,9 @@ def finish_run_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     except ValueError as error:
         parser.error(f"argument --conf-file: {error}" if args.conf_file else str(error))
     args.base = {**base, **args.hyperparams}
+    # the entry's env_kwargs (or --hyperparams env_kwargs:{...}) under --env-kwargs, as in rl-zoo
+    args.env_kwargs = {**args.base.pop("env_kwargs", {}), **args.env_kwargs}
+    try:
+        args.metrics = check_env(args.env, args.env_kwargs)
+    except ValueError as error:
+        parser.error(f"argument {error}")

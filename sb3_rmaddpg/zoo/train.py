@@ -7,7 +7,8 @@
 The values come from the hyperparameter file (``--conf-file``, default the installed
 ``hyperparams/<algo>.yml``), keyed by env (any that ``--env`` of :mod:`sb3_rmaddpg.zoo.tune` takes),
 or its ``default`` entry; ``--trial-id N --storage URL
---study-name S`` lays trial N's values (recorded by ``zoo.tune``) over them instead, and
+--study-name S`` lays trial N's values (recorded by ``zoo.tune``; ``--trial-id best``: the study's best
+trial) over them instead, and
 ``--hyperparams`` and ``--n-timesteps`` come last. Each run gets a folder
 ``<log-folder>/<algo>/<env>_<k>/`` (k counts up) with the model ``<env>.zip``, ``config.yml`` (the
 hyperparameters used), ``args.yml`` (this command's arguments), the best model and evaluations of the
@@ -21,6 +22,7 @@ from typing import Any
 
 import optuna
 import yaml
+from optuna.trial import TrialState
 from stable_baselines3.common.utils import get_latest_run_id
 
 from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
@@ -55,14 +57,30 @@ EPILOG = """\
 examples:
   %(prog)s --env sb3_rmaddpg/SimultaneousArrival-v0 --env-kwargs comm_budget:20
   %(prog)s --env mpe2.simple_spread_v4 --n-timesteps 100000 --hyperparams batch_size:32
-  %(prog)s --trial-id 3 --storage logs/rmaddpg/studies/s/journal.log --study-name s"""
+  %(prog)s --trial-id 3 --storage logs/rmaddpg/studies/s/journal.log --study-name s
+  %(prog)s --trial-id best --storage logs/rmaddpg/studies/s/journal.log --study-name s"""
 
 
-def trial_hyperparams(storage: str, study_name: str, number: int) -> dict[str, Any]:
-    """The hyperparameters trial ``number`` trained with, less its tuning budget ``n_timesteps``.
+#: ``--trial-id`` value for the study's best trial.
+BEST = "best"
 
-    :raises SystemExit: if the study or the trial is not in the storage, or the trial recorded no
-        hyperparameters (one that failed early)
+
+def trial_id(text: str) -> int | str:
+    """An argparse type: a trial number (an integer >= 0) or ``best``."""
+    if text == BEST:
+        return text
+    try:
+        return integer(0)(text)
+    except argparse.ArgumentTypeError as error:
+        raise argparse.ArgumentTypeError(f"{error} or {BEST!r}") from None
+
+
+def trial_hyperparams(storage: str, study_name: str, number: int | str) -> tuple[dict[str, Any], dict]:
+    """The hyperparameters trial ``number`` (or the best one) trained with, less its tuning budget
+    ``n_timesteps``, and the env kwargs its study ran with.
+
+    :raises SystemExit: if the study or the trial is not in the storage, the study has no complete trial
+        (for ``best``), or the trial recorded no hyperparameters (one that failed early)
     """
     opened = make_storage(storage)
     names = optuna.get_all_study_names(opened)
@@ -70,12 +88,18 @@ def trial_hyperparams(storage: str, study_name: str, number: int) -> dict[str, A
         raise SystemExit(f"--study-name {study_name!r}: no such study in --storage; it has {names}")
     study = optuna.load_study(study_name=study_name, storage=opened)
     trials = {trial.number: trial for trial in study.get_trials(deepcopy=False)}
+    if number == BEST:
+        complete = [trial for trial in trials.values() if trial.state == TrialState.COMPLETE]
+        if not complete:
+            raise SystemExit(f"--trial-id best: study {study_name!r} has no complete trial yet")
+        number = study.best_trial.number
+        print(f"Best trial of study {study_name!r}: {number} (value {study.best_trial.value})")
     if number not in trials:
         raise SystemExit(f"Study {study_name!r} has no trial {number} (it has {len(trials)} trials)")
     trial = trials[number]
     if "hyperparams" not in trial.user_attrs:
         raise SystemExit(f"Trial {number} ({trial.state.name}) recorded no hyperparameters")
-    return trial_entry(trial)
+    return trial_entry(trial), study.user_attrs.get("config", {}).get("env_kwargs", {})
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -90,7 +114,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="training budget (default: the entry's n_timesteps)",
     )
-    add("--trial-id", type=integer(0), default=None, help="number of a trial whose values to train with")
+    add(
+        "--trial-id",
+        type=trial_id,
+        default=None,
+        help="number of a trial whose values to train with, or 'best' (the study's best trial)",
+    )
     add("--storage", type=storage, default=None, help="the study's storage (with --trial-id)")
     add("--study-name", type=non_empty, default=None, help="the study (with --trial-id)")
     add("--log-folder", type=folder, default=Path("logs"), help="runs go to <log-folder>/<algo>/<env>_<k>/")
@@ -117,7 +146,13 @@ def main(argv: list[str] | None = None) -> Path:
     set_num_threads(args.num_threads)
     hyperparams = dict(args.base)
     if args.trial_id is not None:
-        hyperparams.update(trial_hyperparams(args.storage, args.study_name, args.trial_id))
+        values, study_env_kwargs = trial_hyperparams(args.storage, args.study_name, args.trial_id)
+        hyperparams.update(values)
+        if study_env_kwargs != args.env_kwargs:
+            print(
+                f"Note: study {args.study_name!r} tuned on env_kwargs {study_env_kwargs}; this run's are "
+                f"{args.env_kwargs} (--env-kwargs over the entry's)"
+            )
     hyperparams.update(args.hyperparams)
     if args.n_timesteps is not None:
         hyperparams["n_timesteps"] = args.n_timesteps

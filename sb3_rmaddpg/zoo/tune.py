@@ -46,9 +46,12 @@ FAIL. Either way ``fail_reason`` records why, and the study goes on. A worker wh
 failed exits non-zero. The settings (env, base hyperparameters, search space, metric, budget) are
 recorded on the study once a trial has started cleanly, and a worker with other settings is refused.
 
-**Report.** At the end the best trial is printed, with its values as an entry for
-the hyperparameter file, and the trials (CSV), the optimisation history and the parameter
-importances (PNG, once two trials are complete) are written to the study folder (``--report-dir``).
+**Report.** At the end the best trial is printed, with its values (and the study's env kwargs) as an
+entry for the hyperparameter file, and the trials (CSV: each trial's hyperparameters with the
+``n_timesteps`` it was given, and the ``timesteps_run``), the optimisation history and the parameter
+importances (PNG, once two trials are complete) are written beside the journal file
+(:func:`default_report_dir`; the study folder for a database), or to ``--report-dir``; the command says
+where.
 """
 
 import argparse
@@ -91,7 +94,8 @@ Each trial trains --n-timesteps steps from the hyperparameter file's entry for -
 it, is evaluated --n-evaluations times on --eval-episodes deterministic episodes, and is scored by
 the last evaluation (--metric). Workers that share --storage and --study-name tune one study
 together, on any number of machines. At the end the best trial is printed as an entry for the
-hyperparameter file, and trials.csv and plots are written to the study folder.
+hyperparameter file (env_kwargs included), and trials.csv and plots are written beside the journal
+file (--storage; the study folder for a database), or to --report-dir.
 
 Cost: --n-trials x --n-timesteps environment steps per worker, plus the evaluations; the defaults
 (50 trials of the entry's n_timesteps, 64000 for the arrival task) take hours on a CPU. Start with
@@ -170,7 +174,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     add("--log-folder", type=folder, default=Path("logs"), help="studies go to <log-folder>/<algo>/studies/")
     add(
-        "--report-dir", type=folder, default=None, help="for trials.csv and plots (default: the study folder)"
+        "--report-dir",
+        type=folder,
+        default=None,
+        help="for trials.csv and plots (default: beside a journal file --storage, the study folder for a "
+        "database)",
     )
     add(
         "--sampler-seed",
@@ -205,6 +213,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def default_report_dir(storage_name: str, study_dir: Path) -> Path:
+    """Where the report goes without ``--report-dir``: beside a journal file (the folder holding a
+    ``journal.log``, as the default storage, else a folder named after the file: ``studies/s.log`` ->
+    ``studies/s/``), and the study folder under ``--log-folder`` for a database."""
+    if "://" in storage_name:
+        return study_dir
+    journal = Path(storage_name)
+    return journal.parent if journal.name == "journal.log" else journal.with_suffix("")
+
+
 def main(argv: list[str] | None = None) -> optuna.Study:
     """Run the study; :return: it, as the storage holds it at the end.
 
@@ -230,13 +248,14 @@ def main(argv: list[str] | None = None) -> optuna.Study:
         f"up to {args.n_trials} trial(s) here of {args.n_timesteps} timesteps, {args.n_evaluations} "
         f"evaluation(s) of {args.eval_episodes} episodes each"
     )
-    if args.ray is None:
-        numbers = run_worker(args, args.n_trials, args.n_jobs, args.sampler_seed)
+    if args.ray is None:  # the study opened above: opening it again would say "Using an existing study"
+        numbers = run_worker(args, args.n_trials, args.n_jobs, args.sampler_seed, study)
     else:
         numbers = run_on_ray(args)
     print_best(study, args.env.name)
-    for path in write_report(study, args.report_dir or study_dir):
-        print(f"Wrote {path}")
+    report_dir = args.report_dir or default_report_dir(args.storage_name, study_dir)
+    written = write_report(study, report_dir)
+    print(f"Report of study {args.study_name!r} in {report_dir}/: {', '.join(p.name for p in written)}")
     check_outcome(study, numbers)
     return study
 

@@ -33,12 +33,13 @@ ALGOS: dict[str, type[RecurrentMADDPG]] = {"rmaddpg": RecurrentMADDPG, "maddpg":
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: Entry of a hyperparameter file for envs without their own.
 DEFAULT_ENTRY = "default"
-#: Entries of a hyperparameter file that shape the run, not the algorithm's constructor.
-RUN_KEYS = frozenset({"n_timesteps", "n_envs"})
+#: Entries of a hyperparameter file that shape the run, not the algorithm's constructor: counts, and the
+#: env's keyword arguments (``--env-kwargs`` laid over them), as in rl-zoo's files.
+COUNT_KEYS = frozenset({"n_timesteps", "n_envs"})
+RUN_KEYS = COUNT_KEYS | {"env_kwargs"}
 #: Constructor arguments the zoo sets itself, from its own options.
 ZOO_SET_KEYS = {
     "env": "--env",
-    "env_kwargs": "--env-kwargs",
     "seed": "--seed",
     "device": "--device",
     "tensorboard_log": "--log-folder",
@@ -194,10 +195,13 @@ def check_hyperparams(algo: str, hyperparams: dict[str, Any], source: str) -> No
             close = difflib.get_close_matches(key, sorted(allowed), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(f"{source}: unknown key {key!r}{hint}; {algo} takes {sorted(allowed)}")
-    for key in RUN_KEYS & hyperparams.keys():
+    for key in COUNT_KEYS & hyperparams.keys():
         value = hyperparams[key]
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{source}: {key}={value!r}; expected an integer >= 1")
+    env_kwargs = hyperparams.get("env_kwargs", {})
+    if not isinstance(env_kwargs, dict) or not all(isinstance(key, str) for key in env_kwargs):
+        raise ValueError(f"{source}: env_kwargs={env_kwargs!r}; expected a mapping of keyword -> value")
     policies = sorted(ALGOS[algo].policy_aliases)
     if isinstance(hyperparams.get("policy"), str) and hyperparams["policy"] not in policies:
         raise ValueError(f"{source}: policy={hyperparams['policy']!r}; {algo} takes {policies}")

@@ -64,7 +64,9 @@ class Objective:
 
     def _train(self, trial: optuna.Trial) -> float:
         args = self.args
-        hyperparams = {**args.base, **sample_hyperparams(trial, self.space, args.base)}
+        # the budget this trial trains for (--n-timesteps), not the file's
+        sampled = sample_hyperparams(trial, self.space, args.base)
+        hyperparams = {**args.base, **sampled, "n_timesteps": args.n_timesteps}
         trial.set_user_attr("hyperparams", hyperparams)
         n_envs = hyperparams.get("n_envs", 1)
         seed = args.seed + trial.number  # a trial's number fixes its seed, whichever worker runs it
@@ -88,6 +90,8 @@ class Objective:
             env.close()
             eval_env.close()
         trial.set_user_attr("train_seconds", round(time.perf_counter() - start, 2))
+        # whole rollouts of train_freq steps of every env, or fewer where the pruner stopped it
+        trial.set_user_attr("timesteps_run", model.num_timesteps)
         if callback.eval_idx == 0:
             raise ValueError(f"No evaluation ran in {args.n_timesteps} timesteps; lower --n-evaluations")
         trial.set_user_attr(f"eval_{REWARD}", callback.last_mean_reward)
@@ -139,10 +143,17 @@ def open_study(args: argparse.Namespace, sampler_seed: int | None) -> optuna.Stu
     )
 
 
-def run_worker(args: argparse.Namespace, n_trials: int, n_jobs: int, sampler_seed: int | None) -> list[int]:
-    """Tune: up to ``n_trials`` trials in ``n_jobs`` threads; :return: the numbers of the trials run."""
+def run_worker(
+    args: argparse.Namespace,
+    n_trials: int,
+    n_jobs: int,
+    sampler_seed: int | None,
+    study: optuna.Study | None = None,
+) -> list[int]:
+    """Tune: up to ``n_trials`` trials in ``n_jobs`` threads, in ``study`` (default: opened here);
+    :return: the numbers of the trials run."""
     space, settings = study_settings(args)
-    study = open_study(args, sampler_seed)
+    study = study or open_study(args, sampler_seed)
     # Before each next trial: a worker killed meanwhile must neither hold a place under the cap nor
     # stay RUNNING (for RDB storages Optuna's heartbeat also does this, but only after a grace period).
     callbacks: list[Callable[[optuna.Study, FrozenTrial], Any]] = [lambda s, _: fail_orphaned_trials(s)]
