@@ -425,7 +425,8 @@ _WARNINGS_ROWS = [
         "uint8 image observations",
         construct(JointEnv(spaces.Box(0, 255, (2, 4, 4, 3), np.uint8), spaces.MultiDiscrete([2, 2]))),
         UserWarning,
-        "observation of agent_0 looks like an image",
+        r"observations of \['agent_0', 'agent_1'\] look like images "
+        r"\(agent_0: Box\(0, 255, \(4, 4, 3\), uint8\)",
     ),
     (
         "observations far outside the bounds",

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from bad_inputs import ALGORITHM, BUFFER, ENVS, POLICY, Case
+from bad_inputs import ALGORITHM, BOX2, BUFFER, ENVS, POLICY, Case, JointEnv
 from bad_inputs import WARNINGS as CONSTRUCTION_WARNINGS
 from bad_inputs_use import LOAD, PREDICT
 from bad_inputs_use import WARNINGS as PREDICT_WARNINGS
@@ -26,6 +26,7 @@ from conftest import (
     assert_same_params,
     params_of,
 )
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from sb3_rmaddpg import RecurrentMADDPG
@@ -251,3 +252,21 @@ def test_cuda_without_a_gpu_warns_and_trains_on_the_cpu(monkeypatch, tmp_path, d
     assert not [
         m for m in doubts(lambda: RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), device="cpu")) if "CUDA" in m
     ]
+
+
+def test_image_observations_are_said_once_per_model():
+    """The issue's case, Box(2, 32, 32, 3) of uint8: one warning naming both agents and the 3,072 inputs
+    each (the env's early check and the policy both see the spaces; only the policy says it)."""
+    space = spaces.Box(0, 255, (2, 32, 32, 3), np.uint8)
+    said = doubts(lambda: RecurrentMADDPG("MlpPolicy", JointEnv(space, spaces.MultiDiscrete([2, 2]))))
+    images = [m for m in said if "images" in m]
+    assert len(images) == 1 and "['agent_0', 'agent_1'] look like images" in images[0]
+    assert "flattened to 3072 + 3072 inputs" in images[0]
+
+
+def test_observations_far_outside_the_bounds_are_said_once_per_model():
+    """The issue's case: observations 100x the declared bound, every step of a learn()."""
+    obs = np.full((2, 3), 100.0, np.float32)
+    model = RecurrentMADDPG("MlpPolicy", JointEnv(BOX2, spaces.MultiDiscrete([2, 2]), obs=obs), **TINY)
+    said = [m for m in doubts(lambda: model.learn(40)) if "bounds" in m]
+    assert len(said) == 1 and "agent_0 has 100 where [-1, 1] is declared" in said[0]

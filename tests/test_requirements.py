@@ -77,7 +77,9 @@ def run_without(tmp_path: Path, modules: tuple[str, ...], *command: str) -> subp
     [
         ("-m", "sb3_rmaddpg.zoo.train", "--help"),
         ("-m", "sb3_rmaddpg.zoo.compare_defaults", "--help"),
-        ("-m", "zoo.tune", "--help"),  # the repository's shim
+        ("-m", "zoo.tune", "--help"),  # the repository's shims
+        ("-m", "zoo.enjoy", "--help"),
+        ("-m", "sb3_rmaddpg.zoo.enjoy", "--help"),
         ("console script", "rmaddpg-zoo-tune", "--help"),
     ],
 )

@@ -48,10 +48,14 @@ def metric_keys(info: dict[str, Any]) -> list[str]:
 class JointSpaces:
     """Per-agent view of a joint (observation, action) space pair, and the conversions at the boundary.
 
+    :param warn: warn about observations that look like images (the policy's view does; the env's early
+        check does not, so that a model says it once)
     :raises ValueError: if the spaces are not those of a multi-agent env with at least two agents.
     """
 
-    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    def __init__(
+        self, observation_space: spaces.Space, action_space: spaces.Space, warn: bool = True
+    ) -> None:
         if isinstance(observation_space, spaces.Dict) and isinstance(action_space, spaces.Dict):
             if list(observation_space.spaces) != list(action_space.spaces):
                 raise ValueError(
@@ -75,14 +79,20 @@ class JointSpaces:
                 )
         self.obs_dims = [int(np.prod(space.shape)) for space in self.observation_spaces]
         self.observation_space, self.action_space = observation_space, action_space
-        for agent, space in zip(self.agents, self.observation_spaces):
-            if space.dtype == np.uint8 and len(space.shape) >= 2:
-                warnings.warn(
-                    f"The observation of {agent} looks like an image ({space}): it is flattened to "
-                    f"{int(np.prod(space.shape))} inputs of fully connected networks, unscaled (0 to 255). "
-                    "If that is not meant, give the env a feature vector (or scale it in a wrapper).",
-                    stacklevel=2,
-                )
+        images = {
+            agent: space
+            for agent, space in zip(self.agents, self.observation_spaces)
+            if space.dtype == np.uint8 and len(space.shape) >= 2
+        }
+        if warn and images:
+            described = "; ".join(f"{agent}: {space}" for agent, space in images.items())
+            warnings.warn(
+                f"The observations of {sorted(images)} look like images ({described}): each is flattened to "
+                f"{' + '.join(str(int(np.prod(space.shape))) for space in images.values())} inputs of fully "
+                "connected networks, unscaled (0 to 255). If that is not meant, give the env a feature "
+                "vector (or scale it in a wrapper).",
+                stacklevel=3,
+            )
         self._low = np.concatenate([np.ravel(s.low) for s in self.observation_spaces]).astype(np.float64)
         self._high = np.concatenate([np.ravel(s.high) for s in self.observation_spaces]).astype(np.float64)
         self._bounded = bool(np.isfinite(self._low).any() or np.isfinite(self._high).any())
@@ -447,7 +457,7 @@ def make_multiagent_vec_env(
             instance = Monitor(instance)
         checked = _checked(instance)
         venv = DummyVecEnv([lambda: checked])
-    JointSpaces(venv.observation_space, venv.action_space)  # fail early, naming the problem
+    JointSpaces(venv.observation_space, venv.action_space, warn=False)  # fail early, naming the problem
     if monitor_wrapper and not is_vecenv_wrapped(venv, VecMonitor) and not any(venv.env_is_wrapped(Monitor)):
         venv = VecMonitor(venv)
     return venv
