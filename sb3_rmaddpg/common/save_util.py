@@ -70,6 +70,12 @@ def _file_path(path: str | pathlib.Path) -> pathlib.Path:
     return path.with_suffix(".pkl") if path.suffix == "" else path
 
 
+def _existing(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
+    """``path``, or ``path`` with ``suffix`` added where only that exists (as SB3's ``open_path``)."""
+    path = pathlib.Path(path)
+    return path if path.is_file() else pathlib.Path(f"{path}{suffix}")
+
+
 def model_header(model: "MultiAgentOffPolicyAlgorithm") -> dict[str, Any]:
     """What a buffer file records of its model and buffer; loading compares it with the loading model's."""
     return {
@@ -114,9 +120,8 @@ def _open(path: PathOrFile) -> tuple[str, zipfile.ZipFile]:
         name = getattr(path, "name", "the given file object")
         source: Any = path
     else:
-        candidates = [pathlib.Path(path), pathlib.Path(f"{path}.pkl")]
-        found = next((p for p in candidates if p.is_file()), None)
-        if found is None:
+        found = _existing(path, ".pkl")
+        if not found.is_file():
             raise FileNotFoundError(f"No replay buffer file at {path} (nor {path}.pkl)")
         name, source = str(found), found
     try:
@@ -228,12 +233,6 @@ def check_model_zip(path: PathOrFile) -> None:
         raise ValueError(f"corrupt: its member {damaged!r} fails the zip's CRC check")
 
 
-def _existing(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
-    """``path``, or ``path`` with ``suffix`` added where only that exists (as SB3's ``open_path``)."""
-    path = pathlib.Path(path)
-    return path if path.is_file() else pathlib.Path(f"{path}{suffix}")
-
-
 class SaveLoadMixin:
     """SB3's ``save``/``load`` for :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
     (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``), and its replay-buffer files."""
@@ -268,10 +267,8 @@ class SaveLoadMixin:
         **kwargs: Any,
     ) -> SelfSaveLoad:
         """SB3's ``load``, with errors that say which file could not be read and why."""
-        if isinstance(path, (str, pathlib.Path)):
-            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
-            if not any(p.is_file() for p in candidates):
-                raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
+        if isinstance(path, (str, pathlib.Path)) and not _existing(path, ".zip").is_file():
+            raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
         try:
             check_model_zip(path)
             return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
