@@ -270,3 +270,20 @@ def test_observations_far_outside_the_bounds_are_said_once_per_model():
     model = RecurrentMADDPG("MlpPolicy", JointEnv(BOX2, spaces.MultiDiscrete([2, 2]), obs=obs), **TINY)
     said = [m for m in doubts(lambda: model.learn(40)) if "bounds" in m]
     assert len(said) == 1 and "agent_0 has 100 where [-1, 1] is declared" in said[0]
+
+
+def test_the_gymnasium_arrival_env_refuses_steps_past_truncation():
+    """gym.make's order enforcing checks only the first reset: 25 steps past a 10-step episode moved the
+    agents on, off the episode, without a word."""
+    env = gym.make("sb3_rmaddpg/SimultaneousArrival-v0", max_steps=10)
+    env.reset(seed=0)
+    action = env.action_space.sample()
+    for _ in range(10):
+        *_, truncated, _ = env.step(action)
+    assert truncated
+    with pytest.raises(
+        RuntimeError, match=r"step\(\) called after the episode was truncated \(max_steps=10\)"
+    ):
+        env.step(action)
+    env.reset(seed=1)
+    env.step(action)  # a new episode steps again

@@ -90,7 +90,16 @@ class SimultaneousArrivalEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.core.reset()[0], {}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Move every agent and send messages for ``action`` ``(n_agents, 2)``; never terminates."""
+        """Move every agent and send messages for ``action`` ``(n_agents, 2)``; never terminates.
+
+        :raises RuntimeError: once the episode was truncated, until ``reset`` (``gym.make``'s order
+            enforcing checks only the first reset, and the core would go on moving the agents)
+        """
+        if self.core.steps[0] >= self.core.max_steps:
+            raise RuntimeError(
+                f"step() called after the episode was truncated (max_steps={self.core.max_steps}): call "
+                "reset() first"
+            )
         obs, reward, truncated, metrics = self.core.step(np.expand_dims(action, 0))
         return obs[0], float(reward[0]), False, bool(truncated[0]), metric_infos(metrics)[0]
 
