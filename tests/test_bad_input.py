@@ -5,13 +5,14 @@ The catalogue of bad inputs (with the exception and the message each must give) 
 ``bad_inputs_use.py``; ``benchmarks/bad_input_table.py`` runs the same cases into a table.
 """
 
+import re
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from bad_inputs import ALGORITHM, BUFFER, ENVS, POLICY, Case
+from bad_inputs import ALGORITHM, BOX2, BUFFER, ENVS, POLICY, Case, JointEnv
 from bad_inputs import WARNINGS as CONSTRUCTION_WARNINGS
 from bad_inputs_use import LOAD, PREDICT
 from bad_inputs_use import WARNINGS as PREDICT_WARNINGS
@@ -25,6 +26,7 @@ from conftest import (
     assert_same_params,
     params_of,
 )
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from sb3_rmaddpg import RecurrentMADDPG
@@ -188,3 +190,100 @@ def test_divergence_threshold_is_the_one_given():
     )
     with pytest.raises(FloatingPointError, match=r"larger than divergence_threshold=0.001 in absolute value"):
         model.learn(40)
+
+
+def doubts(run) -> list[str]:
+    """The messages of the UserWarnings ``run()`` gives, each shown however often it repeats."""
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        run()
+    return [str(w.message) for w in record if issubclass(w.category, UserWarning)]
+
+
+def test_a_batch_of_more_episodes_than_stored_is_said_once_naming_both():
+    """The issue's case: 25-step speaker-listener episodes, at most 40 in buffer_size=1000, batches of 512."""
+    from mpe2 import simple_speaker_listener_v4
+
+    env = simple_speaker_listener_v4.parallel_env(max_cycles=25)
+    settings = dict(batch_size=512, buffer_size=1000, learning_starts=200, train_freq=100, gradient_steps=1)
+    model = RecurrentMADDPG("MlpPolicy", env, policy_kwargs=TINY_NET, seed=0, **settings)
+    said = [m for m in doubts(lambda: model.learn(500)) if "batch_size" in m]
+    assert len(said) == 1 and model._n_updates == 3
+    assert said[0].startswith("batch_size=512 is more than the 12 episodes stored in the replay buffer")
+    assert "at most 40 of 25 steps fit in buffer_size=1,000" in said[0]
+    assert "raise buffer_size to at least 12,800 steps" in said[0]
+
+
+def test_a_batch_within_the_stored_episodes_is_not_doubted():
+    model = RecurrentMADDPG(
+        "MlpPolicy", arrival(2), policy_kwargs=TINY_NET, seed=0, **{**TINY, "batch_size": 2}
+    )
+    assert not [m for m in doubts(lambda: model.learn(80)) if "batch_size" in m]
+
+
+def test_a_sequence_longer_than_the_episodes_is_said_once():
+    """sequence_length=500 with 20-step episodes samples sequences of at most 20 steps: meant only by
+    mistake, but an env whose episodes vary may mean it, so a warning."""
+    settings = {**TINY, "learning_starts": 40, "batch_size": 2}
+    model = RecurrentMADDPG(
+        "LstmPolicy", BoxTeamEnv(horizon=20), policy_kwargs=TINY_NET, sequence_length=500, seed=0, **settings
+    )
+    said = [m for m in doubts(lambda: model.learn(80)) if "sequence_length" in m]
+    assert said == [
+        "sequence_length=500 is longer than any episode stored (the longest has 20 steps): sequences stop at "
+        "their episode's end, so none is longer than 20 steps. Set sequence_length to at most the episode "
+        "length, or None for whole episodes. Said once per model."
+    ]
+    assert model.replay_buffer.sample(2).mask.shape[1] <= 20
+
+
+@pytest.mark.parametrize("device", ["cuda", "cuda:0", th.device("cuda")])
+def test_cuda_without_a_gpu_warns_and_trains_on_the_cpu(monkeypatch, tmp_path, device):
+    """SB3 falls back to the CPU silently; a warning (not a refusal: the same script may run where a GPU
+    is), once per model, at construction and at load."""
+    monkeypatch.setattr(th.cuda, "is_available", lambda: False)
+    match = f"device={str(device)!r} is asked for but CUDA is not available here: the model trains on the CPU"
+    with pytest.warns(UserWarning, match=re.escape(match)) as record:
+        model = RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, device=device)
+    assert model.device.type == "cpu" and len([w for w in record if "CUDA" in str(w.message)]) == 1
+    model.save(tmp_path / "model")
+    with pytest.warns(UserWarning, match=re.escape(match)):
+        RecurrentMADDPG.load(tmp_path / "model", device=device)
+    assert not [
+        m for m in doubts(lambda: RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), device="cpu")) if "CUDA" in m
+    ]
+
+
+def test_image_observations_are_said_once_per_model():
+    """The issue's case, Box(2, 32, 32, 3) of uint8: one warning naming both agents and the 3,072 inputs
+    each (the env's early check and the policy both see the spaces; only the policy says it)."""
+    space = spaces.Box(0, 255, (2, 32, 32, 3), np.uint8)
+    said = doubts(lambda: RecurrentMADDPG("MlpPolicy", JointEnv(space, spaces.MultiDiscrete([2, 2]))))
+    images = [m for m in said if "images" in m]
+    assert len(images) == 1 and "['agent_0', 'agent_1'] look like images" in images[0]
+    assert "flattened to 3072 + 3072 inputs" in images[0]
+
+
+def test_observations_far_outside_the_bounds_are_said_once_per_model():
+    """The issue's case: observations 100x the declared bound, every step of a learn()."""
+    obs = np.full((2, 3), 100.0, np.float32)
+    model = RecurrentMADDPG("MlpPolicy", JointEnv(BOX2, spaces.MultiDiscrete([2, 2]), obs=obs), **TINY)
+    said = [m for m in doubts(lambda: model.learn(40)) if "bounds" in m]
+    assert len(said) == 1 and "agent_0 has 100 where [-1, 1] is declared" in said[0]
+
+
+def test_the_gymnasium_arrival_env_refuses_steps_past_truncation():
+    """gym.make's order enforcing checks only the first reset: 25 steps past a 10-step episode moved the
+    agents on, off the episode, without a word."""
+    env = gym.make("sb3_rmaddpg/SimultaneousArrival-v0", max_steps=10)
+    env.reset(seed=0)
+    action = env.action_space.sample()
+    for _ in range(10):
+        *_, truncated, _ = env.step(action)
+    assert truncated
+    with pytest.raises(
+        RuntimeError, match=r"step\(\) called after the episode was truncated \(max_steps=10\)"
+    ):
+        env.step(action)
+    env.reset(seed=1)
+    env.step(action)  # a new episode steps again

@@ -13,6 +13,7 @@ it, as sb3-contrib's RecurrentPPO). Saves that never leave a half-written file, 
 replay-buffer files of the stored steps are :class:`~sb3_rmaddpg.common.save_util.SaveLoadMixin`'s.
 """
 
+import warnings
 from collections import deque
 from typing import Any, ClassVar, TypeVar
 
@@ -50,11 +51,28 @@ from sb3_rmaddpg.common.type_aliases import RNNStates
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 
 #: attributes that live only within one run, never saved
-_PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_last_dump_timesteps")
+_PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_agent_returns", "_last_dump_timesteps")
 
 SelfMultiAgentOffPolicyAlgorithm = TypeVar(
     "SelfMultiAgentOffPolicyAlgorithm", bound="MultiAgentOffPolicyAlgorithm"
 )
+
+
+def _warn_without_cuda(device: th.device | str) -> None:
+    """SB3 trains on the CPU when CUDA is asked for and absent, without a word; say it (construction and
+    ``load`` both pass here, so once per model)."""
+    try:
+        asked = th.device(device) if device != "auto" else None
+    except (RuntimeError, TypeError):
+        return  # SB3 names a malformed device itself
+    if asked is not None and asked.type == "cuda" and not th.cuda.is_available():
+        warnings.warn(
+            f"device={str(device)!r} is asked for but CUDA is not available here: the model trains on the "
+            "CPU. Pass device='auto' (or 'cpu') to say so, or check the torch build (torch.version.cuda "
+            f"is {th.version.cuda}).",
+            UserWarning,
+            stacklevel=4,
+        )
 
 
 class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
@@ -122,6 +140,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         seed = validation.integer("seed", seed, minimum=0, none_ok=True)
         validation.boolean("monitor_wrapper", monitor_wrapper)
         policy_kwargs = validation.keywords("policy_kwargs", policy_kwargs)
+        _warn_without_cuda(device)
         if env is not None:
             env = make_multiagent_vec_env(
                 env, n_envs, seed, vec_env_cls, env_kwargs, monitor_wrapper=monitor_wrapper
@@ -153,6 +172,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         self._last_dump_timesteps: int | None = None
         self._rnn_states: RNNStates | None = None
         self._episode_metrics = EpisodeMetrics(0)
+        self._agent_returns = np.zeros((0, 0))
         self.ep_metric_buffer: dict[str, deque] = {}
         if _init_setup_model:
             self._setup_model()
@@ -243,6 +263,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         if env_reset or self._rnn_states is None:
             self._rnn_states = self.policy.initial_state(self.n_envs)
             self._episode_metrics = EpisodeMetrics(self.n_envs)
+            self._agent_returns = np.zeros((self.n_envs, self.policy.joint.n_agents))
         if reset_num_timesteps:
             self.ep_metric_buffer = {}
             self._last_dump_timesteps = None
@@ -254,12 +275,15 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 4,
-        tb_log_name: str = "run",
+        tb_log_name: str | None = None,
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMultiAgentOffPolicyAlgorithm:
         """SB3's ``learn`` on ``torch_threads`` CPU threads. ``log_interval`` counts episodes, as SB3's,
-        but dumps once per step however many intervals the envs' episodes cross together."""
+        but dumps once per step however many intervals the envs' episodes cross together.
+        ``tb_log_name`` defaults to the algorithm's class name, as SB3's (TensorBoard runs
+        ``RecurrentMADDPG_1``, ``MADDPG_1``, ...)."""
+        tb_log_name = type(self).__name__ if tb_log_name is None else tb_log_name
         with torch_thread_count(resolve_torch_threads(self.torch_threads, self.device)):
             return super().learn(
                 total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
@@ -317,14 +341,16 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
                     num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
                 )
 
+            agent_rewards = joint.agent_rewards(rewards, infos)
             self._update_info_buffer(infos, dones)
             self._update_info_metrics(infos, dones)
+            self._update_agent_returns(agent_rewards, infos, dones)
             truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
             replay_buffer.add(
                 obs,
                 joint.next_observations(joint.flatten_obs(new_obs), dones, infos),
                 encoding.cpu().numpy(),
-                joint.agent_rewards(rewards, infos),
+                agent_rewards,
                 terminated=dones & ~truncated,
                 episode_end=dones,
                 episode_start=self._last_episode_starts,
@@ -350,6 +376,21 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
             for key, mean in episode.means.items():
                 self._record_metric(key, mean)
                 self._record_metric(f"{key}_last", episode.last[key])
+
+    def _update_agent_returns(
+        self, agent_rewards: np.ndarray, infos: list[dict[str, Any]], dones: np.ndarray
+    ) -> None:
+        """Sum each agent's own reward over its episode and keep it as ``ep_rew_mean_<agent>`` (logged as
+        ``rollout/ep_rew_mean_<agent>`` beside SB3's ``ep_rew_mean`` of the env's reward), where the env
+        reports per-agent rewards: in a competitive env the agents' returns differ, and their mean hides
+        it."""
+        if not infos or "agent_rewards" not in infos[0]:
+            return
+        self._agent_returns += agent_rewards
+        for env in np.flatnonzero(dones):
+            for agent, value in zip(self.policy.joint.agents, self._agent_returns[env]):
+                self._record_metric(f"ep_rew_mean_{agent}", value)
+            self._agent_returns[env] = 0.0
 
     def _record_metric(self, key: str, value: float) -> None:
         buffer = self.ep_metric_buffer.setdefault(key, deque(maxlen=self._stats_window_size))

@@ -70,6 +70,12 @@ def _file_path(path: str | pathlib.Path) -> pathlib.Path:
     return path.with_suffix(".pkl") if path.suffix == "" else path
 
 
+def _existing(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
+    """``path``, or ``path`` with ``suffix`` added where only that exists (as SB3's ``open_path``)."""
+    path = pathlib.Path(path)
+    return path if path.is_file() else pathlib.Path(f"{path}{suffix}")
+
+
 def model_header(model: "MultiAgentOffPolicyAlgorithm") -> dict[str, Any]:
     """What a buffer file records of its model and buffer; loading compares it with the loading model's."""
     return {
@@ -114,9 +120,8 @@ def _open(path: PathOrFile) -> tuple[str, zipfile.ZipFile]:
         name = getattr(path, "name", "the given file object")
         source: Any = path
     else:
-        candidates = [pathlib.Path(path), pathlib.Path(f"{path}.pkl")]
-        found = next((p for p in candidates if p.is_file()), None)
-        if found is None:
+        found = _existing(path, ".pkl")
+        if not found.is_file():
             raise FileNotFoundError(f"No replay buffer file at {path} (nor {path}.pkl)")
         name, source = str(found), found
     try:
@@ -190,6 +195,44 @@ def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> Recu
     return buffer
 
 
+#: The members without which a model zip cannot load: SB3's "data" (settings and spaces) and the weights.
+MODEL_MEMBERS = ("data", "policy.pth")
+
+
+def check_model_zip(path: PathOrFile) -> None:
+    """Raise a ``ValueError`` saying why ``path`` is no loadable model zip: not a zip, truncated or corrupt
+    (a damaged directory or member), or missing a member of :data:`MODEL_MEMBERS` (named).
+
+    A zip cut short loses its directory, which sits at the end; zipfile may then find the directory of the
+    last complete ``.pth`` member (itself a zip) and read it as the model's, hence the check for ``data``.
+    """
+    if not isinstance(path, (str, pathlib.Path)) and not path.seekable():
+        return  # a stream is read once, by SB3
+    start = None if isinstance(path, (str, pathlib.Path)) else path.tell()
+    source = _existing(path, ".zip") if start is None else path
+    try:
+        with zipfile.ZipFile(source) as archive:
+            names = archive.namelist()
+            damaged = archive.testzip() if set(MODEL_MEMBERS) <= set(names) else None
+    except (zipfile.BadZipFile, OSError, EOFError) as error:
+        raise ValueError(f"not a complete zip file: truncated or corrupt ({error})") from error
+    finally:
+        if start is not None:
+            path.seek(start)
+    if "data" not in names:
+        raise ValueError(
+            "truncated or corrupt: it has no 'data' member, so it is a model zip cut short (its directory, "
+            "at the end, is lost) or no zip written by save()"
+        )
+    if "policy.pth" not in names:
+        raise ValueError(
+            f"the zip has no 'policy.pth' member (the networks' weights), only {names}: saved with "
+            "exclude=['policy'], or damaged"
+        )
+    if damaged is not None:
+        raise ValueError(f"corrupt: its member {damaged!r} fails the zip's CRC check")
+
+
 class SaveLoadMixin:
     """SB3's ``save``/``load`` for :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
     (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``), and its replay-buffer files."""
@@ -224,11 +267,10 @@ class SaveLoadMixin:
         **kwargs: Any,
     ) -> SelfSaveLoad:
         """SB3's ``load``, with errors that say which file could not be read and why."""
-        if isinstance(path, (str, pathlib.Path)):
-            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
-            if not any(p.is_file() for p in candidates):
-                raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
+        if isinstance(path, (str, pathlib.Path)) and not _existing(path, ".zip").is_file():
+            raise FileNotFoundError(f"No saved {cls.__name__} at {path} (nor {path}.zip)")
         try:
+            check_model_zip(path)
             return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except (
             ValueError,

@@ -18,7 +18,7 @@ observations side by side, in agent order.
 import warnings
 from collections.abc import Callable
 from functools import partial
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -48,10 +48,14 @@ def metric_keys(info: dict[str, Any]) -> list[str]:
 class JointSpaces:
     """Per-agent view of a joint (observation, action) space pair, and the conversions at the boundary.
 
+    :param warn: warn about observations that look like images (the policy's view does; the env's early
+        check does not, so that a model says it once)
     :raises ValueError: if the spaces are not those of a multi-agent env with at least two agents.
     """
 
-    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    def __init__(
+        self, observation_space: spaces.Space, action_space: spaces.Space, warn: bool = True
+    ) -> None:
         if isinstance(observation_space, spaces.Dict) and isinstance(action_space, spaces.Dict):
             if list(observation_space.spaces) != list(action_space.spaces):
                 raise ValueError(
@@ -75,14 +79,20 @@ class JointSpaces:
                 )
         self.obs_dims = [int(np.prod(space.shape)) for space in self.observation_spaces]
         self.observation_space, self.action_space = observation_space, action_space
-        for agent, space in zip(self.agents, self.observation_spaces):
-            if space.dtype == np.uint8 and len(space.shape) >= 2:
-                warnings.warn(
-                    f"The observation of {agent} looks like an image ({space}): it is flattened to "
-                    f"{int(np.prod(space.shape))} inputs of fully connected networks, unscaled (0 to 255). "
-                    "If that is not meant, give the env a feature vector (or scale it in a wrapper).",
-                    stacklevel=2,
-                )
+        images = {
+            agent: space
+            for agent, space in zip(self.agents, self.observation_spaces)
+            if space.dtype == np.uint8 and len(space.shape) >= 2
+        }
+        if warn and images:
+            described = "; ".join(f"{agent}: {space}" for agent, space in images.items())
+            warnings.warn(
+                f"The observations of {sorted(images)} look like images ({described}): each is flattened to "
+                f"{' + '.join(str(int(np.prod(space.shape))) for space in images.values())} inputs of fully "
+                "connected networks, unscaled (0 to 255). If that is not meant, give the env a feature "
+                "vector (or scale it in a wrapper).",
+                stacklevel=3,
+            )
         self._low = np.concatenate([np.ravel(s.low) for s in self.observation_spaces]).astype(np.float64)
         self._high = np.concatenate([np.ravel(s.high) for s in self.observation_spaces]).astype(np.float64)
         self._bounded = bool(np.isfinite(self._low).any() or np.isfinite(self._high).any())
@@ -136,10 +146,13 @@ class JointSpaces:
         if self.layout == "dict":
             shapes = {a: s.shape for a, s in zip(self.agents, self.observation_spaces)}
             if not isinstance(observation, dict) or set(observation) != set(self.agents):
-                keys = sorted(observation) if isinstance(observation, dict) else None
+                if isinstance(observation, dict):
+                    got = f"a dict with keys {sorted(observation, key=str)}"
+                else:
+                    got = f"{type(observation).__name__} of shape {np.shape(observation)}"
                 raise TypeError(
-                    f"observation must be a dict keyed by agent with keys {self.agents}; got "
-                    f"{type(observation).__name__} with keys {keys}"
+                    f"observation must be a dict keyed by agent with keys {self.agents} (this env's "
+                    f"observation space is a Dict, one array per agent); got {got}"
                 )
             arrays = {a: validation.numeric(f"observation[{a!r}]", observation[a]) for a in self.agents}
         else:
@@ -241,6 +254,53 @@ def _split_joint(observation_space: spaces.Space, action_space: spaces.Space) ->
     return obs_spaces, act_spaces
 
 
+def check_observation_shape(observation: Any, space: spaces.Space, when: str) -> None:
+    """A ValueError naming the agent, its observation's shape and the declared one, where an env's
+    observation does not have its observation space's shapes (SB3 would fail later, copying it into its
+    buffers, with numpy's "could not broadcast input array from shape ...")."""
+    if isinstance(space, spaces.Dict):
+        received = {agent: np.shape(observation[agent]) for agent in space.spaces}
+        declared = {agent: sub.shape for agent, sub in space.spaces.items()}
+    else:
+        shape = np.shape(observation)
+        if shape == space.shape:
+            return
+        declared = {f"agent_{i}": space.shape[1:] for i in range(space.shape[0])}
+        if len(shape) != len(space.shape) or shape[0] != space.shape[0]:
+            raise ValueError(
+                f"The env's observation {when} has shape {shape} where its observation_space declares "
+                f"{space.shape} ({space.shape[0]} agents of {space.shape[1:]}): fix the observation or the "
+                "observation_space"
+            )
+        received = dict.fromkeys(declared, shape[1:])
+    for agent, got in received.items():
+        if got != declared[agent]:
+            raise ValueError(
+                f"The observation of {agent} {when} has shape {got} where the env's observation_space "
+                f"declares {declared[agent]}: fix the observation or the observation_space"
+            )
+
+
+class ObservationShapeCheck(gym.Wrapper):
+    """Checks every observation's shape against the env's observation space
+    (:func:`check_observation_shape`), so that a mismatch names the agent and both shapes."""
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        check_observation_shape(obs, self.observation_space, "at reset")
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        check_observation_shape(obs, self.observation_space, "after a step")
+        return obs, reward, terminated, truncated, info
+
+
+def _checked(env: gym.Env) -> gym.Env:
+    """``env`` with its observations' shapes checked; the PettingZoo adapter checks its own."""
+    return env if isinstance(env.unwrapped, ParallelEnvToGym) else ObservationShapeCheck(env)
+
+
 class ParallelEnvToGym(gym.Env):
     """A PettingZoo ``ParallelEnv`` seen as one Gymnasium env with ``Dict`` spaces keyed by agent.
 
@@ -283,6 +343,7 @@ class ParallelEnvToGym(gym.Env):
         super().reset(seed=seed)
         obs, infos = self.env.reset(seed=seed, options=options)
         self._check_agents(obs, "at reset")
+        check_observation_shape(obs, self.observation_space, "at reset")
         return {agent: obs[agent] for agent in self.agents}, self._merge_infos(infos)
 
     def step(self, action: dict[str, Any]) -> tuple[dict, float, bool, bool, dict]:
@@ -300,6 +361,7 @@ class ParallelEnvToGym(gym.Env):
             )
         obs, rewards, terminations, truncations, infos = self.env.step(action)
         self._check_agents(obs, "in step")
+        check_observation_shape(obs, self.observation_space, "after a step")
         done = [bool(terminations[agent] or truncations[agent]) for agent in self.agents]
         if any(done) and not all(done):
             finished = sorted(agent for agent, value in zip(self.agents, done) if value)
@@ -344,7 +406,7 @@ def as_gym_env(env: Any) -> gym.Env:
 
 
 def _build_env(factory: Callable[..., Any], **kwargs: Any) -> gym.Env:
-    return as_gym_env(factory(**kwargs))
+    return _checked(as_gym_env(factory(**kwargs)))
 
 
 def make_multiagent_vec_env(
@@ -383,7 +445,7 @@ def make_multiagent_vec_env(
             env_kwargs=env_kwargs,
             vec_env_cls=vec_env_cls,
             vec_env_kwargs=vec_env_kwargs,
-            wrapper_class=None,
+            wrapper_class=_checked if isinstance(env, str) else None,  # a callable's envs are checked already
         )
     else:
         if n_envs != 1:
@@ -393,8 +455,9 @@ def make_multiagent_vec_env(
         instance = as_gym_env(env)
         if monitor_wrapper and not isinstance(instance, Monitor):
             instance = Monitor(instance)
-        venv = DummyVecEnv([lambda: instance])
-    JointSpaces(venv.observation_space, venv.action_space)  # fail early, naming the problem
+        checked = _checked(instance)
+        venv = DummyVecEnv([lambda: checked])
+    JointSpaces(venv.observation_space, venv.action_space, warn=False)  # fail early, naming the problem
     if monitor_wrapper and not is_vecenv_wrapped(venv, VecMonitor) and not any(venv.env_is_wrapped(Monitor)):
         venv = VecMonitor(venv)
     return venv
