@@ -1,4 +1,5 @@
-"""sb3-rmaddpg: R-MADDPG and MADDPG for Stable-Baselines3, and the simultaneous-arrival task.
+"""sb3-rmaddpg: R-MADDPG and MADDPG (and their TD3, RecurrentMATD3) for Stable-Baselines3, and the
+simultaneous-arrival task.
 
 Importing the package registers ``sb3_rmaddpg/SimultaneousArrival-v0`` with Gymnasium.
 """
@@ -8,7 +9,7 @@ from pathlib import Path
 from sb3_rmaddpg.common.callbacks import CheckpointCallback, latest_checkpoint
 from sb3_rmaddpg.common.vec_env import ParallelEnvToGym, make_multiagent_vec_env
 from sb3_rmaddpg.envs import make_arrival_vec_env, register_envs
-from sb3_rmaddpg.rmaddpg import MADDPG, RecurrentMADDPG
+from sb3_rmaddpg.rmaddpg import MADDPG, RecurrentMADDPG, RecurrentMATD3
 
 __version__ = (Path(__file__).parent / "version.txt").read_text().strip()
 
@@ -19,6 +20,7 @@ __all__ = [
     "CheckpointCallback",
     "ParallelEnvToGym",
     "RecurrentMADDPG",
+    "RecurrentMATD3",
     "__version__",
     "latest_checkpoint",
     "make_arrival_vec_env",

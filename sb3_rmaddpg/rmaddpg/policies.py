@@ -5,6 +5,12 @@ Agents whose (observation, action) spaces are equal form a *group*; a group's ac
 the same width) are one more. So a forward pass costs one batched call per group, whatever the
 number of agents. ``share_parameters=True`` gives each group one actor and all agents one critic.
 
+Each agent may have ``n_critics`` critics (TD3's twins: the algorithm's targets take their minimum and the
+actors follow the first), stacked the same way; a recurrent critic's state is their states side by side
+along the hidden axis, so the buffer and the rollout see one state per agent whatever the number of
+critics. ``normalize_returns`` puts the critics' outputs through :class:`~sb3_rmaddpg.common.popart.PopArt`.
+Every value this policy returns is unnormalised.
+
 The four architectures of the paper differ only by ``recurrent_actor`` and ``recurrent_critic``:
 ``MlpPolicy`` is MADDPG, ``LstmPolicy`` is R-MADDPG, and ``LstmPolicy`` with one flag off gives the
 recurrent-actor-only or recurrent-critic-only variants.
@@ -29,6 +35,7 @@ from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_codec
 from sb3_rmaddpg.common.networks import GroupNet
 from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
+from sb3_rmaddpg.common.popart import PopArt
 from sb3_rmaddpg.common.type_aliases import LSTMState
 from sb3_rmaddpg.rmaddpg.numpy_actors import NumpyActors, as_arrays
 
@@ -51,6 +58,9 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         the critic loss feed the critic: ``"one_hot"`` (the action executed) or ``"soft"`` (the
         Gumbel-softmax sample whose argmax was executed, as the authors' code). Targets and the policy
         loss feed soft samples either way.
+    :param n_critics: critics per agent (2 for TD3's clipped double Q)
+    :param normalize_returns: the critics regress PopArt-normalised values (the algorithm keeps the
+        statistics; the values returned stay unnormalised)
     """
 
     def __init__(
@@ -66,6 +76,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         gumbel_temperature: float = 1.0,
         exploration_noise: float = 0.1,
         stored_actions: StoredActions = "one_hot",
+        n_critics: int = 1,
+        normalize_returns: bool = False,
         activation_fn: type[nn.Module] = nn.ReLU,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
@@ -86,6 +98,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         self.exploration_noise = validation.number("exploration_noise", exploration_noise, 0)
         self.stored_actions = validation.choice("stored_actions", stored_actions, ("one_hot", "soft"))
         self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
+        self.n_critics = validation.integer("n_critics", n_critics, minimum=1)
+        self.normalize_returns = validation.boolean("normalize_returns", normalize_returns)
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -101,16 +115,25 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             for g, codec in zip(layout.groups, self.codecs)
         )
         critic_in = layout.obs_dim + layout.action_dim + self.agent_ids.shape[1]
-        self.critic = self._group_net(layout.n_agents, critic_in, 1, self.recurrent_critic)
+        critics = [
+            self._group_net(layout.n_agents, critic_in, 1, self.recurrent_critic)
+            for _ in range(self.n_critics)
+        ]
+        # The first critic keeps its own name, so models saved with one critic load unchanged.
+        self.critic, self.extra_critics = critics[0], nn.ModuleList(critics[1:])
         self.actors_target = copy.deepcopy(self.actors)
         self.critic_target = copy.deepcopy(self.critic)
-        self.actors_target.requires_grad_(False)
-        self.critic_target.requires_grad_(False)
+        self.extra_critics_target = copy.deepcopy(self.extra_critics)
+        for target in (self.actors_target, self.critic_target, self.extra_critics_target):
+            target.requires_grad_(False)
+        self.return_scale = PopArt(len(self.critic.head.weight)) if self.normalize_returns else None
         self.actor_optimizer = self.optimizer_class(
             self.actors.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
         self.critic_optimizer = self.optimizer_class(
-            self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            [p for critic in self.critics() for p in critic.parameters()],
+            lr=lr_schedule(1),
+            **self.optimizer_kwargs,
         )
 
     def _register_layout(self) -> None:
@@ -166,8 +189,14 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
 
     @property
     def critic_state_size(self) -> int:
-        """Width of each critic's LSTM state (0 without recurrence)."""
-        return self.critic.state_size
+        """Width of each agent's critics' LSTM states side by side (0 without recurrence)."""
+        return self.critic.state_size * self.n_critics
+
+    def critics(self, target: bool = False) -> list[GroupNet]:
+        """Every critic (the first one first), or their targets."""
+        if target:
+            return [self.critic_target, *self.extra_critics_target]
+        return [self.critic, *self.extra_critics]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         """What ``BasePolicy.load`` passes to ``__init__``: every argument, as SB3's policies save them."""
@@ -183,6 +212,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             gumbel_temperature=self.gumbel_temperature,
             exploration_noise=self.exploration_noise,
             stored_actions=self.stored_actions,
+            n_critics=self.n_critics,
+            normalize_returns=self.normalize_returns,
             activation_fn=self.activation_fn,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
@@ -223,28 +254,53 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         ids = self.agent_ids.view(n_agents, 1, 1, -1).expand(-1, *obs.shape[:2], -1)
         return th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
 
+    def _split_state(self, state: LSTMState) -> list[LSTMState]:
+        """Each critic's part of a state laid side by side along the hidden axis."""
+        size = self.critic.state_size
+        return [tuple(s[..., i * size : (i + 1) * size] for s in state) for i in range(self.n_critics)]
+
+    def _unnormalised(self, q: th.Tensor) -> th.Tensor:
+        """Head outputs ``(n_agents, ..., 1)`` as values ``(n_agents, ...)``."""
+        q = q.squeeze(-1)
+        return q if self.return_scale is None else self.return_scale(q)
+
+    def all_q_values(
+        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
+    ) -> tuple[th.Tensor, LSTMState]:
+        """Every critic unrolled as in :meth:`q_values`.
+
+        :return: Q-values ``(n_critics, n_agents, batch, time)`` and the critics' final states side by side.
+        """
+        x = self._critic_input(obs, actions)
+        runs = [critic(x, part) for critic, part in zip(self.critics(target), self._split_state(state))]
+        q = th.stack([self._unnormalised(out) for out, _ in runs])
+        return q, (th.cat([h for _, (h, _) in runs], dim=-1), th.cat([c for _, (_, c) in runs], dim=-1))
+
     def q_values(
         self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
     ) -> tuple[th.Tensor, LSTMState]:
         """Unroll every critic. ``obs``: ``(batch, time, obs_dim)``; ``actions``: ``(batch, time,
         action_dim)`` shared by all critics, or ``(n_agents, batch, time, action_dim)`` one per critic.
 
-        :return: Q-values ``(n_agents, batch, time)`` and the final state.
+        :return: the first critic's Q-values ``(n_agents, batch, time)`` (the one the actors follow) and the
+            final state of all.
         """
-        q, state = (self.critic_target if target else self.critic)(self._critic_input(obs, actions), state)
-        return q.squeeze(-1), state
+        q, state = self.all_q_values(obs, actions, state, target)
+        return q[0], state
 
-    def critic_unroll(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
-        """:meth:`q_values` over a replayed history, keeping the state after every step.
+    @th.no_grad()
+    def critic_history(self, obs: th.Tensor, actions: th.Tensor, state: LSTMState) -> LSTMState:
+        """The first online critic's state before every step of a replayed history, without gradient: what
+        :meth:`q_step` starts from. Inputs as in :meth:`q_values`.
 
-        :return: Q-values ``(n_agents, batch, time)`` and each critic's state after each step, shaped
-            ``(n_agents, batch, time, hidden)``.
+        :return: ``(h, c)``, each ``(n_agents, batch, time, hidden)`` (zero-width without recurrence).
         """
-        critic = self.critic_target if target else self.critic
-        q, states = critic.unroll(self._critic_input(obs, actions), state)
-        return q.squeeze(-1), states
+        if not self.critic_state_size:
+            empty = obs.new_zeros(self.joint.n_agents, *obs.shape[:2], 0)
+            return empty, empty
+        own = self._split_state(state)[0]
+        _, after = self.critic.unroll(self._critic_input(obs, actions), own)
+        return tuple(th.cat([s0.unsqueeze(2), s[:, :, :-1]], dim=2) for s0, s in zip(own, after))
 
     def next_q_values(
         self,
@@ -256,16 +312,21 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     ) -> th.Tensor:
         """The target critics' value of step ``t``'s ``(next_obs, next_actions)`` one LSTM step from the
         state after the replayed step ``t`` of ``(obs, actions)`` (unrolled from ``state``), for every ``t``
-        at once: the TD targets' values, without gradient. Inputs are shaped as in :meth:`q_values`.
+        at once, the smallest over an agent's critics: the TD targets' values, without gradient. Inputs are
+        shaped as in :meth:`q_values`.
 
         :return: Q-values ``(n_agents, batch, time)``.
         """
         x, x_next = self._critic_input(obs, actions), self._critic_input(next_obs, next_actions)
-        return self.critic_target.branch(x, x_next, state).squeeze(-1)
+        values = [
+            self._unnormalised(critic.branch(x, x_next, part))
+            for critic, part in zip(self.critics(target=True), self._split_state(state))
+        ]
+        return values[0] if len(values) == 1 else th.stack(values).min(dim=0).values
 
     def q_step(self, obs: th.Tensor, actions: th.Tensor, states: LSTMState) -> th.Tensor:
-        """Every online critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from
-        ``states[..., t, :]``.
+        """The first online critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from
+        ``states[..., t, :]`` (:meth:`critic_history`'s).
 
         All steps go at once, time folded into the batch: ``obs`` ``(batch, time, obs_dim)``, ``actions`` as
         in :meth:`q_values`, ``states`` ``(n_agents, batch, time, hidden)``. So only the last action of a
@@ -277,7 +338,19 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         n_agents, batch, steps, _ = x.shape
         rows = (n_agents, batch * steps, -1)
         q = self.critic.step(x.reshape(rows), (states[0].reshape(rows), states[1].reshape(rows)))
-        return q.view(n_agents, batch, steps)
+        return self._unnormalised(q.view(n_agents, batch, steps, 1))
+
+    def return_std(self) -> th.Tensor | None:
+        """With ``normalize_returns``, the returns' standard deviation per agent ``(n_agents, 1, 1)``, which
+        divides the critics' errors; else None."""
+        return None if self.return_scale is None else self.return_scale.scale(self.joint.n_agents)
+
+    def update_return_stats(self, targets: th.Tensor, mask: th.Tensor) -> None:
+        """With ``normalize_returns``, move the statistics towards the ``targets`` ``(n_agents, batch,
+        time)`` on the ``mask``'s steps, preserving every critic's (and target's) unnormalised output."""
+        if self.return_scale is not None:
+            heads = [critic.head for critic in (*self.critics(), *self.critics(target=True))]
+            self.return_scale.update(targets, mask, heads)
 
     def replace_own_actions(self, buffer_actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
         """Critic ``i``'s action input: agent ``i``'s slot from ``own_actions``, the others from the buffer.
