@@ -127,7 +127,7 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         self.policy_delay = validation.integer("policy_delay", policy_delay, minimum=1)
         self.target_policy_noise = validation.number("target_policy_noise", target_policy_noise, 0)
         self.target_noise_clip = validation.number("target_noise_clip", target_noise_clip, 0)
-        self.n_steps = validation.integer("n_steps", n_steps, minimum=1)
+        n_steps = validation.integer("n_steps", n_steps, minimum=1)
         RecurrentSequenceBuffer.check_settings(sequence_length, hidden_state, burn_in)
         validation.require(
             sequence_length is None or n_steps <= sequence_length,
@@ -178,6 +178,7 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
             seed=seed,
             _init_setup_model=False,
         )
+        self.n_steps = n_steps  # after SB3's __init__, which sets its own (for its n-step buffer) to 1
         self.policy_kwargs = {**self.default_policy_kwargs, **self.policy_kwargs}
         if _init_setup_model:
             self._setup_model()
