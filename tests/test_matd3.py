@@ -380,5 +380,5 @@ def test_bad_values_name_the_argument(kwargs, name):
 def test_bad_kinds_are_type_errors():
     with pytest.raises(TypeError, match=re.escape("normalize_returns='yes' is not allowed")):
         build(policy_kwargs={**TINY_NET, "normalize_returns": "yes"})
-    with pytest.raises(TypeError, match=re.escape("n_steps=2.0 is not allowed")):
-        build(n_steps=2.0)
+    with pytest.raises(TypeError, match=re.escape("n_steps='2' is not allowed")):
+        build(n_steps="2")
