@@ -216,7 +216,7 @@ def test_n_step_and_lambda_targets_on_a_toy_sequence():
     th.testing.assert_close(two[0, :3], th.tensor([7.0, 11.0, 18.0]))
     th.testing.assert_close(two[1, :2], th.tensor([2.0, 2.0]))
     lam = lambda_targets(targets, next_values.unsqueeze(0), 1 - dones, mask, gamma, 0.5)[0]
-    # by hand: G2 = 18; G1 = 12 + 0.25 (18 - 20); G0 = 6 + 0.25 (11.5 - 10); the terminal episode: 6 + 0.25 (2 - 10), 2
+    # by hand: G2 = 18; G1 = 12 + 0.25 (18 - 20); G0 = 6 + 0.25 (11.5 - 10); terminal: 6 + 0.25 (2 - 10), 2
     th.testing.assert_close(lam[0, :3], th.tensor([6.375, 11.5, 18.0]))
     th.testing.assert_close(lam[1, :2], th.tensor([4.0, 2.0]))
     arrays = [a.numpy() for a in (rewards, next_values, dones, mask)]
@@ -382,3 +382,12 @@ def test_bad_kinds_are_type_errors():
         build(policy_kwargs={**TINY_NET, "normalize_returns": "yes"})
     with pytest.raises(TypeError, match=re.escape("n_steps='2' is not allowed")):
         build(n_steps="2")
+
+
+def test_n_steps_above_the_episode_length_of_whole_episodes():
+    """Whole episodes have no sequence_length to check n_steps against at construction; the first update
+    after an episode has ended does it."""
+    model = collected("mlp", n_steps=5)  # 4-step episodes
+    with pytest.raises(ValueError, match=re.escape("n_steps=5 is not allowed: n_steps must be at most the")):
+        model.train(gradient_steps=1, batch_size=4)
+    collected("mlp", n_steps=4).train(gradient_steps=1, batch_size=4)

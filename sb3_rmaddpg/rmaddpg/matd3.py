@@ -75,8 +75,9 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
     :param target_policy_noise: std of the Gaussian noise on the target actors' logits (target policy
         smoothing; 0 for none)
     :param target_noise_clip: that noise is clipped to ``[-target_noise_clip, target_noise_clip]``
-    :param n_steps: steps of reward before the target bootstraps (within a replayed sequence; at most
-        ``sequence_length``); see :mod:`~sb3_rmaddpg.common.returns`
+    :param n_steps: steps of reward before the target bootstraps, within a replayed sequence: at most
+        ``sequence_length``, or with whole episodes the episode length (checked once one has ended); see
+        :mod:`~sb3_rmaddpg.common.returns`
     :param td_lambda: λ of λ-return targets (0: one-step targets); exclusive with ``n_steps > 1``
     :param critic_learning_rate: the critics' learning rate or schedule (``None``: ``learning_rate``)
     """
@@ -195,7 +196,15 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = PAPER_HYPERPARAMS["batch_size"]) -> None:
         """Do ``gradient_steps`` critic updates on batches of ``batch_size`` sequences, the actors' and
         targets' every ``policy_delay``-th of them (counted over the whole run), and log the losses."""
-        policy = self.policy
+        policy, buffer = self.policy, self.replay_buffer
+        if self.n_steps > buffer.max_episode_length:  # only whole episodes get here (else the constructor)
+            validation.require(
+                not buffer.episode_end[: buffer.size()].any(),
+                "n_steps",
+                self.n_steps,
+                f"at most the episode length (the longest episode stored has {buffer.max_episode_length} "
+                "steps): a return cannot look past its episode's end",
+            )
         policy.set_training_mode(True)
         self._update_learning_rate(policy.actor_optimizer)
         critic_rate = self.critic_lr_schedule(self._current_progress_remaining)
@@ -208,7 +217,7 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         for _ in range(gradient_steps):
             with guard.update(f"Update {self._n_updates}", self._describe_diverged):
                 update_actors = (self._n_updates + 1) % self.policy_delay == 0
-                critic_loss, actor_loss = self._update(self.replay_buffer.sample(batch_size), update_actors)
+                critic_loss, actor_loss = self._update(buffer.sample(batch_size), update_actors)
             critic_losses.append(critic_loss)
             if actor_loss is not None:
                 actor_losses.append(actor_loss)
