@@ -52,6 +52,7 @@ importances (PNG, once two trials are complete) are written to the study folder 
 """
 
 import argparse
+import inspect
 from pathlib import Path
 
 import optuna
@@ -77,6 +78,7 @@ from sb3_rmaddpg.zoo.study import (
     write_report,
 )
 from sb3_rmaddpg.zoo.utils import (
+    ALGOS,
     env_name,
     fail_orphaned_trials,
     set_num_threads,
@@ -161,6 +163,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     for name in ("gamma", "train-freq", "lstm-hidden-size", "sequence-length", "burn-in"):
         add(f"--sample-{name}", action="store_true", help=f"also sample {name.replace('-', '_')}")
+    add("--sample-td3", action="store_true", help="also sample n_critics, policy_delay, target_policy_noise")
+    add("--sample-targets", action="store_true", help="also sample one-step, n-step or λ-return targets")
+    add("--sample-normalize-returns", action="store_true", help="also sample PopArt-normalised critics")
+    add(
+        "--sample-critic-learning-rate",
+        action="store_true",
+        help="also sample the critics' learning rate (a ratio to learning_rate)",
+    )
     add("--study-name", type=non_empty, default=None, help="default: <algo>-<env>")
     add(
         "--storage",
@@ -185,6 +195,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             "argument --sample-burn-in: burn-in applies to cut sequences; add --sample-sequence-length "
             "or --hyperparams sequence_length:N"
         )
+    td3_only = [name for name in SearchSpace.TD3_ONLY if getattr(args, f"sample_{name}")]
+    if td3_only and "policy_delay" not in inspect.signature(ALGOS[args.algo]).parameters:
+        option = "--sample-" + td3_only[0].replace("_", "-")
+        parser.error(f"argument {option}: only RecurrentMATD3 takes these settings; add --algo rmatd3")
     finish_run_args(parser, args)
     if args.metric != REWARD and args.metric not in args.metrics:
         parser.error(

@@ -25,11 +25,15 @@ from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_rmaddpg import MADDPG, RecurrentMADDPG, make_arrival_vec_env, make_multiagent_vec_env
+from sb3_rmaddpg import MADDPG, RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env, make_multiagent_vec_env
 from sb3_rmaddpg.common.vec_env import metric_keys
 from sb3_rmaddpg.envs import ENV_ID
 
-ALGOS: dict[str, type[RecurrentMADDPG]] = {"rmaddpg": RecurrentMADDPG, "maddpg": MADDPG}
+ALGOS: dict[str, type[RecurrentMATD3]] = {
+    "rmaddpg": RecurrentMADDPG,
+    "maddpg": MADDPG,
+    "rmatd3": RecurrentMATD3,
+}
 #: The hyperparameter files installed with the package, ``<algo>.yml``.
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: Entry of a hyperparameter file for envs without their own.

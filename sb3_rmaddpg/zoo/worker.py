@@ -107,6 +107,10 @@ def study_settings(args: argparse.Namespace) -> tuple[SearchSpace, Settings]:
         lstm_hidden_size=args.sample_lstm_hidden_size,
         sequence_length=args.sample_sequence_length,
         burn_in=args.sample_burn_in,
+        td3=args.sample_td3,
+        targets=args.sample_targets,
+        normalize_returns=args.sample_normalize_returns,
+        critic_learning_rate=args.sample_critic_learning_rate,
     )
     settings = Settings(
         {
