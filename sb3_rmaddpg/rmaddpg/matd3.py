@@ -197,7 +197,8 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         """Do ``gradient_steps`` critic updates on batches of ``batch_size`` sequences, the actors' and
         targets' every ``policy_delay``-th of them (counted over the whole run), and log the losses."""
         policy, buffer = self.policy, self.replay_buffer
-        if self.n_steps > buffer.max_episode_length:  # only whole episodes get here (else the constructor)
+        # sequence_length bounds n_steps from the constructor on; the episode length once an episode has ended
+        if self.n_steps > buffer.max_episode_length:
             validation.require(
                 not buffer.episode_end[: buffer.size()].any(),
                 "n_steps",
