@@ -45,7 +45,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
 
     :param observation_space: joint observation space (leading agent axis, or Dict keyed by agent)
     :param action_space: joint action space, laid out like the observation space
-    :param lr_schedule: learning rate schedule (the same for actors and critics)
+    :param lr_schedule: learning rate schedule of both optimisers (the algorithm may set the critics' own)
     :param net_arch: widths of the fully connected ReLU layers before the recurrent layer
     :param lstm_hidden_size: width of the LSTM, or of the ReLU layer standing in for it in a
         non-recurrent network

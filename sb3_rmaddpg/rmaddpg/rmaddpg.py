@@ -21,9 +21,28 @@ from sb3_rmaddpg.rmaddpg.policies import MlpPolicy, RMADDPGPolicy
 class RecurrentMADDPG(RecurrentMATD3):
     """Recurrent Multi-Agent DDPG: :class:`RecurrentMATD3` with one critic, the actors and targets moved at
     every update and no target smoothing, as SB3's DDPG is its TD3. Defaults are the paper's (Section 5.1:
-    :data:`~sb3_rmaddpg.rmaddpg.paper.PAPER_HYPERPARAMS`); the arguments are :class:`RecurrentMATD3`'s.
+    :data:`~sb3_rmaddpg.rmaddpg.paper.PAPER_HYPERPARAMS`).
 
     :param policy: ``"LstmPolicy"`` (R-MADDPG), ``"MlpPolicy"`` (MADDPG) or a policy class
+    :param env: see :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
+    :param learning_rate: Adam learning rate of actors and critics
+    :param buffer_size: replay capacity in steps
+    :param learning_starts: steps collected before training (256 episodes of 100 steps)
+    :param batch_size: sequences (whole episodes by default) per update
+    :param tau: soft target update coefficient
+    :param gamma: discount factor
+    :param train_freq: update the model every ``train_freq`` steps (of each env)
+    :param gradient_steps: updates per ``train_freq``
+    :param max_grad_norm: gradient norm clip, per agent and network
+    :param actor_regularization: weight of the mean squared actor logits in the policy loss
+    :param sequence_length: steps per replayed sequence (``None``: whole episodes)
+    :param hidden_state: ``"stored"`` (the paper's) or ``"zero"`` recurrent state at sequence starts
+    :param burn_in: steps at each sequence start that only warm the recurrent state (R2D2)
+    :param divergence_threshold: an update that makes any weight non-finite or larger than this in
+        absolute value is undone and stops training (see
+        :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
+    :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
+        count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
 
     default_policy_kwargs: ClassVar[dict[str, Any]] = {}
