@@ -9,6 +9,8 @@ import torch as th
 from conftest import TINY, TINY_NET, VARIANTS, CountingEnv, arrival, assert_same_params, params_of
 
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
+from sb3_rmaddpg.common.networks import GroupLinear
+from sb3_rmaddpg.common.popart import STEP, PopArt
 from sb3_rmaddpg.common.returns import lambda_targets, n_step_targets
 
 GAMMA = 0.9
@@ -391,3 +393,18 @@ def test_n_steps_above_the_episode_length_of_whole_episodes():
     with pytest.raises(ValueError, match=re.escape("n_steps=5 is not allowed: n_steps must be at most the")):
         model.train(gradient_steps=1, batch_size=4)
     collected("mlp", n_steps=4).train(gradient_steps=1, batch_size=4)
+
+
+def test_popart_statistics_follow_the_targets_and_stay_weight_sized():
+    """The first batch sets the statistics; later ones move them by a step that stops shrinking at
+    ``STEP``, so the update counter (a buffer the divergence guard checks) stays small in a long run."""
+    stats, head = PopArt(2), GroupLinear(2, 3, 1)
+    mask = th.ones(4, 5)
+    stats.update(th.full((2, 4, 5), -7.0) + th.arange(5.0), mask, [head])
+    th.testing.assert_close(stats.mean, th.full((2,), -5.0))
+    th.testing.assert_close(stats.std, th.full((2,), 2.0**0.5))
+    for _ in range(int(2 / STEP)):
+        stats.update(th.randn(2, 4, 5) * 3.0 + 10.0, mask, [head])
+    assert float(stats.count) <= 1 / STEP
+    th.testing.assert_close(stats.mean, th.full((2,), 10.0), atol=0.5, rtol=0.0)
+    th.testing.assert_close(stats.std, th.full((2,), 3.0), atol=0.5, rtol=0.0)

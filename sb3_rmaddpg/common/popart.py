@@ -32,7 +32,9 @@ class PopArt(nn.Module):
         super().__init__()
         self.register_buffer("mean", th.zeros(n_members))
         self.register_buffer("std", th.ones(n_members))
-        self.register_buffer("count", th.zeros((), dtype=th.long))
+        # updates so far, counted up to 1 / STEP only (where the step stops shrinking): a weight-sized number,
+        # which the update guard's divergence check can read like the rest
+        self.register_buffer("count", th.zeros(()))
 
     def forward(self, normalised: th.Tensor) -> th.Tensor:
         """Unnormalised values of head outputs ``(members, ...)`` (a shared member broadcasts)."""
@@ -51,8 +53,9 @@ class PopArt(nn.Module):
         values = targets.reshape(len(self.mean), -1)
         total = weights.sum(1).clamp(min=1.0)
         first, second = (values * weights).sum(1) / total, (values**2 * weights).sum(1) / total
-        self.count += 1
-        step = max(STEP, 1.0 / int(self.count))
+        if self.count < 1.0 / STEP:
+            self.count += 1
+        step = max(STEP, 1.0 / float(self.count))
         old_mean, old_std = self.mean.clone(), self.std.clone()
         new_mean = old_mean + step * (first - old_mean)
         new_second = old_std**2 + old_mean**2 + step * (second - old_std**2 - old_mean**2)
