@@ -24,7 +24,7 @@ from benchmarks.paper.experiments import (
     make_model,
 )
 from benchmarks.paper.plots import report_directory, write_report
-from benchmarks.paper.tables import return_table, training_table
+from benchmarks.paper.tables import return_table, training_blocks, training_table
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
@@ -290,21 +290,32 @@ def test_recurrent_learners_are_compared_with_maddpg_over_seeds(tmp_path):
     }
 
 
-def test_training_table_reads_each_seeds_return_at_each_quarter():
-    """The plateau claim comes from this table: each seed's last logged training return at or before each
-    quarter of the run, averaged over the seeds the return table has (result format 2); configurations
-    without them are left out."""
+def test_training_blocks_skip_the_start_of_learning_then_take_quarters():
+    assert training_blocks(6400) == [(800, 1600), (1600, 3200), (3200, 4800), (4800, 6400)]
+    assert training_blocks(1600) == [(200, 400), (400, 800), (800, 1200), (1200, 1600)]
+
+
+def test_training_table_averages_each_block_per_seed_with_errors_over_seeds():
+    """Whether a learner still improves comes from this table: each seed's mean of the logged 100-episode
+    returns whose window lies inside the block (a return logged at episode 250 or 450 straddles a block's
+    start and is left out), then mean ± std / sqrt(n) over the seeds the return table has (result format
+    2), and each seed's change from the first block to the last; configurations without curves are left
+    out."""
     configs = [Config("maddpg", "partial", 20), Config("critic", "partial", 20)]
+    logged = [250, 300, 400, 450, 500, 800]
     curves = pd.DataFrame(
         {
             "config_key": configs[0].key,
-            "seed": ["seed0"] * 4 + ["seed1"] * 4 + ["seed2"] * 4,
-            "episodes": [100, 200, 300, 400] * 3,
-            "return": [-90.0, -80.0, -75.0, -74.0, -70.0, np.nan, -65.0, -64.0, *[0.0] * 4],
+            "seed": [f"seed{seed}" for seed in range(3) for _ in logged],
+            "episodes": logged * 3,
+            "return": [0.0, -90.0, -80.0, 0.0, -70.0, -60.0]
+            + [0.0, -70.0, -70.0, 0.0, np.nan, -64.0]
+            + [0.0] * 6,
         }
     )
     # Seed 2 is an older run (result format 1) that the return table leaves out.
     results = pd.DataFrame({"config_key": configs[0].key, "run.seed": [0, 1, 2], "result_format": [2, 2, 1]})
-    table = training_table(configs, curves, results, episodes=400, marks=2).splitlines()
-    assert table[0] == "| training return at episode | seeds | 200 | 400 |"
-    assert table[2:] == ["| partial, maddpg, 20 messages | 2 | -75.0 ± 7.1 | -69.0 ± 7.1 |"]
+    table = training_table(configs, curves, results, episodes=800, marks=2).splitlines()
+    assert table[2] == "| training return over episodes | seeds | 200-400 | 400-800 | last - first |"
+    # Block means -85 and -70, then -65 and -64; changes +20 and +6.
+    assert table[4:] == ["| partial, maddpg, 20 messages | 2 | -77.5 ± 7.5 | -64.5 ± 0.5 | +13.0 ± 7.0 |"]

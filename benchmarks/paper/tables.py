@@ -71,12 +71,21 @@ def radial_bounds(reward: str, root: Path, cells_per_step: int) -> dict[str, flo
     return cache[key]
 
 
-def mean_std(values: pd.Series | None, scale: float = 1.0, digits: int = 3) -> str:
+def mean_std(
+    values: pd.Series | None,
+    scale: float = 1.0,
+    digits: int = 3,
+    standard_error: bool = False,
+    signed: bool = False,
+) -> str:
+    """Mean ± std of ``values`` (± std / sqrt(n), the standard error of the mean, if ``standard_error``)."""
     if values is None or values.count() == 0:
         return "-"
+    mean = f"{values.mean() * scale:{'+' if signed else ''}.{digits}f}"
     if values.count() == 1:
-        return f"{values.mean() * scale:.{digits}f}"
-    return f"{values.mean() * scale:.{digits}f} ± {values.std() * scale:.{digits}f}"
+        return mean
+    spread = values.std() / (np.sqrt(values.count()) if standard_error else 1.0)
+    return f"{mean} ± {spread * scale:.{digits}f}"
 
 
 def config_name(config: Config) -> str:
@@ -180,16 +189,40 @@ def return_table(
     return "\n".join(lines)
 
 
+#: Episodes in each logged training return (the learners' default ``stats_window_size``).
+RETURN_WINDOW = 100
+
+
+def training_blocks(episodes: int, marks: int = 4) -> list[tuple[int, int]]:
+    """Blocks ``(start, end]`` of a run of ``episodes``: the second half of its first ``1/marks`` (the
+    first half is the start of learning, whose returns are several times worse), then each later
+    ``1/marks``."""
+    points = [episodes * (k + 1) // marks for k in range(marks)]
+    return list(zip([points[0] // 2, *points[:-1]], points))
+
+
 def training_table(
     configs: list[Config], curves: pd.DataFrame, results: pd.DataFrame, episodes: int, marks: int = 4
 ) -> str:
-    """Training return (last 100 episodes, exploring policy) at each ``1/marks`` of the run, mean ± std
-    over the seeds of the return table: where it stops rising, more of the same training will not change
-    the ranking."""
-    points = [episodes * (k + 1) // marks for k in range(marks)]
+    """A caption and the table of each learner's training return (exploring policy) over the blocks of
+    :func:`training_blocks`, for the seeds of the return table.
+
+    A seed's block mean averages its logged returns (each the mean of the last :data:`RETURN_WINDOW`
+    episodes) whose episodes all lie inside the block, so no episode counts in two blocks; a cell is the
+    mean ± standard error (std / sqrt(n)) over seeds of the block means, and *last - first* each seed's
+    change from the first block to the last, mean ± standard error over seeds. A single logged return is
+    too noisy to rank blocks by: in the decisive runs, episode noise alone gives it an error of about 6.
+    """
+    blocks = training_blocks(episodes, marks)
+    names = [f"{start:,}-{end:,}" for start, end in blocks]
     lines = [
-        "| training return at episode | seeds | " + " | ".join(f"{point:,}" for point in points) + " |",
-        "|" + "---|" * (marks + 2),
+        f"Training return (exploring policy) over blocks of episodes: each seed's mean of its logged "
+        f"{RETURN_WINDOW}-episode returns inside the block, then mean ± standard error (std / √n) over "
+        "seeds; *last - first* is each seed's change from the first block to the last, mean ± standard "
+        "error over seeds.",
+        "",
+        "| training return over episodes | seeds | " + " | ".join(names) + " | last - first |",
+        "|" + "---|" * (marks + 3),
     ]
     for config in configs:
         seeds = [f"seed{seed}" for seed in finished_runs(results, config)["run.seed"]]
@@ -197,8 +230,20 @@ def training_table(
         own = own.dropna(subset=["return"])
         if not len(own):
             continue
-        at = [own[own["episodes"] <= point].groupby("seed")["return"].last() for point in points]
-        cells = [config_name(config), str(own["seed"].nunique()), *(mean_std(v, digits=1) for v in at)]
+        means = pd.DataFrame(
+            {
+                name: own[own["episodes"].between(start + RETURN_WINDOW, end)]
+                .groupby("seed")["return"]
+                .mean()
+                for name, (start, end) in zip(names, blocks)
+            }
+        )
+        cells = [
+            config_name(config),
+            str(own["seed"].nunique()),
+            *(mean_std(means[name], digits=1, standard_error=True) for name in names),
+            mean_std(means[names[-1]] - means[names[0]], digits=1, standard_error=True, signed=True),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
