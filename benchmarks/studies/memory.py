@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from benchmarks.harness.evaluation import paired_returns
 from benchmarks.harness.runner import Run, sweep
-from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
+from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
 from sb3_rmaddpg.envs.scripted import GoalSeekers, RandomTeam
@@ -140,6 +140,8 @@ class Learner:
     frame_stack: int = 1
     shared_ppo: bool = False
     colour: str = "black"
+    #: RecurrentMATD3's own arguments (multi-step targets, twin critics), on top of :data:`MADDPG_KWARGS`.
+    matd3_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 LEARNERS = {
@@ -149,6 +151,14 @@ LEARNERS = {
     "critic": Learner("recurrent critic", policy_kwargs={"recurrent_actor": False}, colour="tab:blue"),
     "rmaddpg": Learner("R-MADDPG", colour="tab:green"),
     "rppo": Learner("RecurrentPPO (shared LSTM)", shared_ppo=True, colour="tab:brown"),
+    # R-MADDPG with λ-return targets: the critic's only way to learn what the goal seen at step 0 is worth
+    # is TD error flowing back through its LSTM, which λ-returns shorten.
+    "rmaddpg-lambda": Learner(
+        "R-MADDPG, λ-returns (0.9)",
+        matd3_kwargs={"td_lambda": 0.9, "policy_delay": 1, "target_policy_noise": 0.0},
+        policy_kwargs={"n_critics": 1},
+        colour="tab:olive",
+    ),
 }
 
 
@@ -166,8 +176,14 @@ def make_model(task: Task, learner: Learner, seed: int) -> Any:
         env = shared_policy_vec_env(task.parallel_env, N_ENVS, seed=seed)
         return RecurrentPPO("MlpLstmPolicy", env, seed=seed, **PPO_KWARGS)
     env = learner_env(task, learner, N_ENVS, seed)
-    return RecurrentMADDPG(
-        learner.policy, env, policy_kwargs=learner.policy_kwargs, seed=seed, **MADDPG_KWARGS
+    algorithm = RecurrentMATD3 if learner.matd3_kwargs else RecurrentMADDPG
+    return algorithm(
+        learner.policy,
+        env,
+        policy_kwargs=learner.policy_kwargs,
+        seed=seed,
+        **MADDPG_KWARGS,
+        **learner.matd3_kwargs,
     )
 
 
@@ -223,7 +239,7 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
         "train_s": curve[-1]["train_s"],
         "greedy_return": float(returns.mean()),
         "curve": curve,
-        "algorithm": PPO_KWARGS if learner.shared_ppo else MADDPG_KWARGS,
+        "algorithm": PPO_KWARGS if learner.shared_ppo else {**MADDPG_KWARGS, **learner.matd3_kwargs},
     }
 
 
