@@ -1,0 +1,91 @@
+"""The benchmark harness: finished runs are skipped, results are written whole, and a study on it trains,
+evaluates on the paired episodes and reports (the memory study, at a tiny size)."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from benchmarks.harness.evaluation import mean_and_error, paired_returns, versus
+from benchmarks.harness.runner import Run, read_result, sweep
+from sb3_rmaddpg import make_arrival_vec_env
+from sb3_rmaddpg.envs.scripted import GoalSeekers
+
+CALLS: list[Run] = []
+
+
+def fake_train(run: Run, directory) -> dict:
+    CALLS.append(run)
+    if run.seed == 1:
+        raise RuntimeError("a run that fails")
+    return {"greedy_return": -float(run.seed)}
+
+
+def test_a_sweep_skips_finished_runs_and_a_failed_run_leaves_no_result(tmp_path):
+    runs = [Run("s", "task", "learner", seed) for seed in range(3)]
+    CALLS.clear()
+    with pytest.raises(RuntimeError, match="a run that fails"):
+        sweep(runs, fake_train, tmp_path)
+    assert read_result(runs[0], tmp_path)["greedy_return"] == 0.0
+    assert read_result(runs[1], tmp_path) is None
+    CALLS.clear()
+    sweep([runs[0], runs[2]], fake_train, tmp_path)
+    assert [runs[2]] == CALLS  # seed 0 was finished, so only seed 2 trained
+    result = json.loads((runs[2].directory(tmp_path) / "result.json").read_text())
+    assert result["run"] == {"study": "s", "task": "task", "learner": "learner", "seed": 2}
+
+
+def test_paired_returns_are_per_episode_and_repeatable():
+    def make(n, seed):
+        return make_arrival_vec_env(n, seed=seed, goal_steps=1, comm_budget=0, max_steps=20)
+
+    first, second = paired_returns(GoalSeekers(True), make, 6), paired_returns(GoalSeekers(True), make, 6)
+    np.testing.assert_array_equal(first, second)
+    assert first.shape == (6,) and len(np.unique(first)) == 6  # six different episodes
+
+
+def test_seed_statistics():
+    assert mean_and_error(np.array([1.0, 3.0])) == pytest.approx((2.0, 1.0))
+    assert mean_and_error(np.array([5.0])) == (5.0, 0.0)
+    diff, error = versus(np.array([1.0, 3.0]), np.array([0.0, 0.0]))
+    assert diff == pytest.approx(2.0) and error == pytest.approx(1.0)
+
+
+def test_the_memory_study_trains_evaluates_and_reports(tmp_path, monkeypatch):
+    import benchmarks.studies.memory as memory
+    from benchmarks.studies.memory_report import report
+
+    tiny = {name: replace(task, steps=3_200) for name, task in memory.TASKS.items()}
+    tiny["first-step"] = replace(
+        tiny["first-step"], env_kwargs={**tiny["first-step"].env_kwargs, "max_steps": 20}
+    )
+    monkeypatch.setattr(memory, "TASKS", tiny)
+    monkeypatch.setattr(memory, "CURVE_POINTS", 2)
+    monkeypatch.setattr(memory, "CURVE_EPISODES", 4)
+    monkeypatch.setattr(memory, "EVAL_EPISODES", 8)
+    monkeypatch.setattr(
+        memory, "MADDPG_KWARGS", {**memory.MADDPG_KWARGS, "learning_starts": 320, "batch_size": 4}
+    )
+    memory.main(
+        [
+            "run",
+            "--tasks",
+            "first-step",
+            "--learners",
+            "maddpg",
+            "rmaddpg",
+            "--seeds",
+            "1",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    for learner in ("maddpg", "rmaddpg"):
+        result = read_result(Run("memory", "first-step", learner, 0), tmp_path)
+        assert len(result["curve"]) == 2 and result["curve"][-1]["steps"] == 3_200
+        assert len(np.load(Run("memory", "first-step", learner, 0).directory(tmp_path) / "returns.npy")) == 8
+    report(tmp_path, ["a"], seeds=1)
+    page = (tmp_path / "memory" / "results.md").read_text()
+    assert "| R-MADDPG |" in page and "*remembering team*" in page
+    assert (tmp_path / "memory" / "first-step.png").stat().st_size > 0
