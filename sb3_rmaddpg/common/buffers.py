@@ -13,7 +13,7 @@ import numpy as np
 import torch as th
 
 from sb3_rmaddpg.common import validation
-from sb3_rmaddpg.common.type_aliases import LSTMState, RecurrentSequenceSamples, RNNStates
+from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples, RNNState, RNNStates
 
 #: Recurrent state at a sequence's start: stored with the step, or zeros.
 HiddenStateMode = Literal["stored", "zero"]
@@ -42,6 +42,7 @@ class RecurrentSequenceBuffer:
     :param n_agents: number of agents (width of the reward)
     :param actor_state_size: LSTM width of the actors (0 when not recurrent)
     :param critic_state_size: LSTM width of the critics (0 when not recurrent)
+    :param state_parts: parts of every recurrent state: 2 for an LSTM's ``(h, c)``, 1 for a GRU's ``(h,)``
     :param sequence_length: steps per sampled sequence after burn-in; ``None`` samples whole
         episodes (from their first step, padded to the longest one in the batch)
     :param hidden_state: recurrent state at a sequence's start: ``"stored"`` (the state the
@@ -60,6 +61,7 @@ class RecurrentSequenceBuffer:
         n_agents: int,
         actor_state_size: int = 0,
         critic_state_size: int = 0,
+        state_parts: int = 2,
         sequence_length: int | None = None,
         hidden_state: HiddenStateMode = "stored",
         burn_in: int = 0,
@@ -69,6 +71,7 @@ class RecurrentSequenceBuffer:
         validation.integer("buffer_size", buffer_size, minimum=1)
         validation.integer("n_envs", n_envs, minimum=1)
         validation.integer("n_agents", n_agents, minimum=1)
+        self.state_parts = validation.integer("state_parts", state_parts, minimum=1)
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.n_envs, self.n_agents = n_envs, n_agents
         self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
@@ -85,12 +88,12 @@ class RecurrentSequenceBuffer:
         store = self.keeps_states(sequence_length, hidden_state)
         self.actor_state_size = actor_state_size
         self.critic_state_size = critic_state_size
-        # (h, c) side by side per agent; zero-width when nothing needs storing
+        # the state's parts ((h, c) or (h,)) side by side per agent; zero-width when nothing needs storing
         self.actor_states = np.zeros(
-            (*shape, 2, n_agents, actor_state_size if store else 0), dtype=np.float32
+            (*shape, state_parts, n_agents, actor_state_size if store else 0), dtype=np.float32
         )
         self.critic_states = np.zeros(
-            (*shape, 2, n_agents, critic_state_size if store else 0), dtype=np.float32
+            (*shape, state_parts, n_agents, critic_state_size if store else 0), dtype=np.float32
         )
         self._episode_length = np.zeros(n_envs, dtype=np.int64)
         self.max_episode_length = 1
@@ -132,6 +135,7 @@ class RecurrentSequenceBuffer:
             "obs_dim": self.observations.shape[-1],
             "action_dim": self.actions.shape[-1],
             "stored_state_sizes": [self.actor_states.shape[-1], self.critic_states.shape[-1]],
+            "state_parts": self.state_parts,
             "capacity_per_env": self.buffer_size,
             "sequence_length": self.sequence_length,
             "hidden_state": self.hidden_state,
@@ -270,12 +274,13 @@ class RecurrentSequenceBuffer:
 
     def _start_state(
         self, storage: np.ndarray, rows: np.ndarray, envs: np.ndarray, size: int, batch_size: int
-    ) -> LSTMState:
+    ) -> RNNState:
         if storage.shape[-1] == 0:  # zero-state mode, whole episodes, or a non-recurrent net
-            zeros = th.zeros(self.n_agents, batch_size, size, device=self.device)
-            return zeros, zeros.clone()
-        state = self.to_torch(storage[rows, envs].transpose(1, 2, 0, 3))  # (2, n_agents, batch, H)
-        return state[0], state[1]
+            return tuple(
+                th.zeros(self.n_agents, batch_size, size, device=self.device) for _ in range(self.state_parts)
+            )
+        state = self.to_torch(storage[rows, envs].transpose(1, 2, 0, 3))  # (parts, n_agents, batch, H)
+        return tuple(state)
 
     def to_torch(self, array: np.ndarray) -> th.Tensor:
         """A tensor on the buffer's device (no copy where possible)."""

@@ -188,6 +188,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
             n_agents=self.policy.joint.n_agents,
             actor_state_size=self.policy.actor_state_size,
             critic_state_size=self.policy.critic_state_size,
+            state_parts=len(self.policy.state_parts),
             sequence_length=self.sequence_length,
             hidden_state=self.hidden_state,
             burn_in=self.burn_in,

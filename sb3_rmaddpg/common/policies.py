@@ -22,7 +22,7 @@ from stable_baselines3.common.policies import BasePolicy
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.layout import AgentLayout
-from sb3_rmaddpg.common.type_aliases import LSTMState, RNNStates
+from sb3_rmaddpg.common.type_aliases import RNNState, RNNStates
 from sb3_rmaddpg.common.vec_env import JointSpaces
 
 
@@ -30,8 +30,9 @@ class MultiAgentRecurrentPolicy(BasePolicy):
     """Base class of the policies of centralised-critic multi-agent learners with recurrent state.
 
     A subclass builds its networks from :attr:`layout` and implements the abstract members; the rest of
-    the contract is here. States are ``(h, c)`` pairs shaped ``(n_agents, n_envs, hidden)``, zero-width
-    for networks without recurrence, so every variant flows through the same code.
+    the contract is here. States are tuples of the :attr:`state_parts` (an LSTM's ``(h, c)``, a GRU's
+    ``(h,)``), each shaped ``(n_agents, n_envs, hidden)``, zero-width for networks without recurrence, so
+    every variant flows through the same code.
 
     :param observation_space: joint observation space (leading agent axis, or Dict keyed by agent)
     :param action_space: joint action space, laid out like the observation space
@@ -43,6 +44,8 @@ class MultiAgentRecurrentPolicy(BasePolicy):
     actor_optimizer: th.optim.Optimizer
     #: The critics' optimiser, likewise.
     critic_optimizer: th.optim.Optimizer
+    #: Names of the parts of the actors' and critics' states: an LSTM's ``("h", "c")``, a GRU's ``("h",)``.
+    state_parts: tuple[str, ...] = ("h", "c")
 
     def __init__(
         self,
@@ -90,8 +93,8 @@ class MultiAgentRecurrentPolicy(BasePolicy):
 
     @abstractmethod
     def act(
-        self, obs: th.Tensor, state: LSTMState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        self, obs: th.Tensor, state: RNNState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """One acting step for ``obs`` ``(n_envs, obs_dim)`` from the actors' ``state``, without gradient.
 
         :return: each agent's batched env action, the critic encoding of the joint action
@@ -100,8 +103,8 @@ class MultiAgentRecurrentPolicy(BasePolicy):
 
     @abstractmethod
     def q_values(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
+        self, obs: th.Tensor, actions: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[th.Tensor, RNNState]:
         """Every critic unrolled over ``obs`` ``(batch, time, obs_dim)`` and joint ``actions``
         ``(batch, time, action_dim)`` from ``state``; the rollout steps it to store the critics' states.
 
@@ -111,25 +114,25 @@ class MultiAgentRecurrentPolicy(BasePolicy):
     def initial_state(self, n_envs: int) -> RNNStates:
         """Zero recurrent state of actors and critics for ``n_envs`` envs."""
 
-        def zeros(size: int) -> LSTMState:
+        def zeros(size: int) -> RNNState:
             shape = (self.joint.n_agents, n_envs, size)
-            return th.zeros(shape, device=self.device), th.zeros(shape, device=self.device)
+            return tuple(th.zeros(shape, device=self.device) for _ in self.state_parts)
 
         return RNNStates(zeros(self.actor_state_size), zeros(self.critic_state_size))
 
     @staticmethod
-    def reset_state(state: LSTMState, episode_start: th.Tensor) -> LSTMState:
+    def reset_state(state: RNNState, episode_start: th.Tensor) -> RNNState:
         """Zero the state of the envs whose episode starts now (``episode_start``: ``(n_envs,)``)."""
         keep = (1.0 - episode_start.float()).view(1, -1, 1)
-        return state[0] * keep, state[1] * keep
+        return tuple(part * keep for part in state)
 
     def _predict(  # type: ignore[override]
         self,
         observation: th.Tensor,
-        state: LSTMState | None = None,
+        state: RNNState | None = None,
         episode_start: th.Tensor | None = None,
         deterministic: bool = False,
-    ) -> tuple[list[np.ndarray], LSTMState]:
+    ) -> tuple[list[np.ndarray], RNNState]:
         """SB3's ``_predict`` with the recurrent state, as sb3-contrib's: ``observation`` is flat
         ``(n_envs, obs_dim)``, ``state`` the actors' (``None``: zeros), ``episode_start`` ``(n_envs,)``
         flags whose envs start from zeros.
@@ -153,8 +156,8 @@ class MultiAgentRecurrentPolicy(BasePolicy):
         """Act for one env's observation or a VecEnv's batch, carrying the actors' recurrent state.
 
         :param observation: in the env's own format, for one env or with a leading env axis
-        :param state: the actors' ``(h, c)``, each ``(n_agents, n_envs, hidden)``, as returned by the
-            previous call; ``None`` starts from zeros
+        :param state: the actors' state as returned by the previous call: ``(h, c)`` for LSTMs, ``(h,)`` for
+            GRUs, each ``(n_agents, n_envs, hidden)``; ``None`` starts from zeros
         :param episode_start: ``(n_envs,)`` flags (or one flag for one env); the state of flagged envs is
             reset first
         :param deterministic: the actions' modes instead of samples
@@ -166,8 +169,9 @@ class MultiAgentRecurrentPolicy(BasePolicy):
         n_envs = len(obs)
         actor_state, starts = None, None
         if state is not None:
-            pair = validation.state_pair("state", state, (joint.n_agents, n_envs, self.actor_state_size))
-            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in pair)
+            shape = (joint.n_agents, n_envs, self.actor_state_size)
+            parts = validation.recurrent_state("state", state, self.state_parts, shape)
+            actor_state = tuple(th.as_tensor(s, dtype=th.float32, device=self.device) for s in parts)
         if episode_start is not None:
             flags = [episode_start] if np.ndim(episode_start) == 0 else episode_start
             flags = validation.array("episode_start", flags, (n_envs,), "one flag per env", flags=True)

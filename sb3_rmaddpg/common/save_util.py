@@ -12,7 +12,7 @@ with a raw pickle error (or later, in ``learn``). Here a buffer file is a zip (u
 zips) of a JSON header and one ``.npy`` per array, holding rows ``[0, size())`` only:
 
 - ``header.json``: the format and its version, the model's spaces, agents and number of envs, the
-  buffer's layout and settings (capacity, sequence settings, stored state sizes) and its position;
+  buffer's layout and settings (capacity, sequence settings, stored state sizes and parts) and its position;
 - ``<array>.npy``: the per-step arrays, read back without pickle (``allow_pickle=False``).
 
 The zip's CRCs and its directory at the end of the file make a truncated or damaged file fail to load with
@@ -52,7 +52,10 @@ MUST_MATCH = (
     "obs_dim",
     "action_dim",
     "stored_state_sizes",
+    "state_parts",
 )
+#: What a header written before an entry existed means by it: buffers held LSTM ``(h, c)`` states.
+DEFAULTS = {"state_parts": 2}
 
 PathOrFile = str | pathlib.Path | io.BufferedIOBase
 SelfSaveLoad = TypeVar("SelfSaveLoad", bound="SaveLoadMixin")
@@ -143,7 +146,7 @@ def _read_header(name: str, archive: zipfile.ZipFile) -> dict[str, Any]:
             f"Cannot load a replay buffer from {name}: format version {header.get('version')!r}, and this "
             f"sb3-rmaddpg reads versions up to {VERSION} (upgrade sb3-rmaddpg)"
         )
-    return header
+    return {**DEFAULTS, **header}
 
 
 def check_header(name: str, header: dict[str, Any], expected: dict[str, Any]) -> None:
@@ -158,6 +161,10 @@ def check_header(name: str, header: dict[str, Any], expected: dict[str, Any]) ->
         if header.get("n_envs") != expected["n_envs"]:
             n_envs = header.get("n_envs")
             hints.append(f"a buffer has a column per env: load it into a model with n_envs={n_envs}")
+        if header.get("state_parts") != expected["state_parts"]:
+            hints.append(
+                "a GRU's state is (h,) and an LSTM's (h, c): load it into a model of the same rnn_type"
+            )
         if header.get("stored_state_sizes") != expected["stored_state_sizes"]:
             hints.append(
                 "recurrent states are stored with sequence_length set and hidden_state='stored' "

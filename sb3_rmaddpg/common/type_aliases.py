@@ -4,16 +4,17 @@ from typing import NamedTuple
 
 import torch as th
 
-#: An LSTM state ``(h, c)``, each shaped ``(n_agents, batch, hidden_size)``. Networks without
-#: recurrence carry zero-width tensors, so every variant flows through the same code.
-LSTMState = tuple[th.Tensor, th.Tensor]
+#: A recurrent state: an LSTM's ``(h, c)`` or a GRU's ``(h,)`` (a GRU has no cell state), each part shaped
+#: ``(n_agents, batch, hidden_size)``. Networks without recurrence carry zero-width parts, so every
+#: variant flows through the same code.
+RNNState = tuple[th.Tensor, ...]
 
 
 class RNNStates(NamedTuple):
     """Recurrent state of the actors and the centralised critics, one row per agent."""
 
-    actor: LSTMState
-    critic: LSTMState
+    actor: RNNState
+    critic: RNNState
 
 
 class RecurrentSequenceSamples(NamedTuple):

@@ -141,13 +141,17 @@ def array(name: str, value: Any, shape: tuple[int, ...], what: str, *, flags: bo
     return result.astype(bool) if flags else result
 
 
-def state_pair(name: str, value: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """A recurrent state ``(h, c)``, each an array of ``shape`` ``(n_agents, n_envs, hidden)``."""
-    what = f"(h, c) as the previous call returned, each (n_agents, n_envs, {shape[-1]}) for this model"
-    if not isinstance(value, (tuple, list)) or len(value) != 2:
-        raise TypeError(f"{name} must be a pair (h, c): {what}; got {type(value).__name__}")
-    h, c = (array(f"{name}[{i}]", part, shape, what) for i, part in enumerate(value))
-    return h, c
+def recurrent_state(
+    name: str, value: Any, parts: tuple[str, ...], shape: tuple[int, ...]
+) -> tuple[np.ndarray, ...]:
+    """A recurrent state with the named ``parts`` (an LSTM's ``(h, c)``, a GRU's ``(h,)``), each an array of
+    ``shape`` ``(n_agents, n_envs, hidden)``."""
+    names = f"({', '.join(parts)}{',' if len(parts) == 1 else ''})"
+    kind = "a pair" if len(parts) == 2 else f"a {len(parts)}-tuple"
+    what = f"{names} as the previous call returned, each (n_agents, n_envs, {shape[-1]}) for this model"
+    if not isinstance(value, (tuple, list)) or len(value) != len(parts):
+        raise TypeError(f"{name} must be {kind} {names}: {what}; got {type(value).__name__}")
+    return tuple(array(f"{name}[{i}]", part, shape, what) for i, part in enumerate(value))
 
 
 def choice(name: str, value: Any, choices: Sequence[Any]) -> Any:

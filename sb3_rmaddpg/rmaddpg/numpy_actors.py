@@ -9,7 +9,8 @@ The arrays are views of the parameters' own storage (``Parameter.detach().numpy(
 optimiser step, a soft update or ``load_state_dict`` writes into them and nothing is ever synchronised. The
 views are rebuilt when a parameter's storage moves (a deep copy, a parameter replaced). The arithmetic is
 :class:`~sb3_rmaddpg.common.networks.GroupNet`'s (ReLU/Tanh layers, the LSTM cell with torch's gate order
-``i, f, g, o``) and the codecs' ``act_numpy``; ``tests/test_predict.py`` checks both paths agree.
+``i, f, g, o``, the GRU cell with ``r, z, n``) and the codecs' ``act_numpy``; ``tests/test_predict.py`` and
+``tests/test_numpy_actors.py`` check both paths agree.
 """
 
 from typing import Any
@@ -20,8 +21,8 @@ from torch import nn
 
 from sb3_rmaddpg.common.distributions import CategoricalCodec, TanhCodec
 from sb3_rmaddpg.common.layout import AgentLayout
-from sb3_rmaddpg.common.networks import GroupLinear, GroupLSTM, GroupNet
-from sb3_rmaddpg.common.type_aliases import LSTMState
+from sb3_rmaddpg.common.networks import GroupGRU, GroupLinear, GroupLSTM, GroupNet
+from sb3_rmaddpg.common.type_aliases import RNNState
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -32,6 +33,37 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 #: Activations with a NumPy twin; a policy with another one acts in torch.
 ACTIVATIONS = {nn.ReLU: lambda x: np.maximum(x, 0.0, out=x), nn.Tanh: np.tanh, nn.Sigmoid: _sigmoid}
+
+Arrays = tuple[np.ndarray, ...]
+
+
+def _lstm_step(
+    x: np.ndarray, state: Arrays, weight: np.ndarray, bias: np.ndarray, weight_hh: np.ndarray
+) -> Arrays:
+    """:meth:`GroupLSTM.step`, keeping the new ``(h, c)``."""
+    i, f, g, o = np.split(x @ weight + bias + state[0] @ weight_hh, 4, axis=-1)
+    c = _sigmoid(f) * state[1] + _sigmoid(i) * np.tanh(g)
+    return _sigmoid(o) * np.tanh(c), c
+
+
+def _gru_step(
+    x: np.ndarray,
+    state: Arrays,
+    weight: np.ndarray,
+    bias: np.ndarray,
+    weight_hh: np.ndarray,
+    hidden_bias: np.ndarray,
+) -> Arrays:
+    """:meth:`GroupGRU.step`, keeping the new ``(h,)``."""
+    h = state[0]
+    (x_r, x_z, x_n), (h_r, h_z, h_n) = (np.split(a, 3, axis=-1) for a in (x @ weight + bias, h @ weight_hh))
+    r, z = _sigmoid(x_r + h_r), _sigmoid(x_z + h_z)
+    n = np.tanh(x_n + r * (h_n + hidden_bias))
+    return (n + z * (h - n),)
+
+
+#: The NumPy step of each recurrent cell, and which of its parameters it takes (after the input projection's).
+CELLS = {GroupLSTM: (_lstm_step, ("weight_hh",)), GroupGRU: (_gru_step, ("weight_hh", "hidden_bias"))}
 
 
 class NumpyActors:
@@ -53,7 +85,7 @@ class NumpyActors:
     def supports(actors: nn.ModuleList, codecs: list[Any]) -> bool:
         """Whether every layer and codec has a NumPy twin (else the policy acts in torch)."""
         layers_ok = all(
-            isinstance(m, (GroupNet, GroupLinear, GroupLSTM, nn.Sequential)) or type(m) in ACTIVATIONS
+            isinstance(m, (GroupNet, GroupLinear, nn.Sequential)) or type(m) in (*ACTIVATIONS, *CELLS)
             for actor in actors
             for m in actor.modules()
         )
@@ -76,22 +108,22 @@ class NumpyActors:
             return tuple(t.detach().numpy() for t in tensors)
 
         layers: list[tuple[str, Any]] = []
-        for module in [*actor.body, *([actor.lstm] if actor.lstm is not None else []), actor.head]:
+        for module in [*actor.body, *([actor.rnn] if actor.rnn is not None else []), actor.head]:
             if isinstance(module, GroupLinear):
                 layers.append(("linear", arrays(module.weight, module.bias)))
-            elif isinstance(module, GroupLSTM):
+            elif type(module) in CELLS:
+                step, names = CELLS[type(module)]
                 proj = module.input_proj
-                layers.append(("lstm", arrays(proj.weight, proj.bias, module.weight_hh)))
+                weights = arrays(proj.weight, proj.bias, *(getattr(module, name) for name in names))
+                layers.append(("cell", (step, weights)))
             else:
                 layers.append(("activation", ACTIVATIONS[type(module)]))
         return layers
 
-    def logits(
-        self, obs: np.ndarray, state: tuple[np.ndarray, np.ndarray]
-    ) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]:
-        """``obs`` ``(n_envs, obs_dim)`` -> per group ``(members, n_envs, logits_dim)``, and the next state
-        ``(n_agents, n_envs, hidden)`` (given in agent order, returned in agent order)."""
-        h_all, c_all = state[0].copy(), state[1].copy()
+    def logits(self, obs: np.ndarray, state: Arrays) -> tuple[list[np.ndarray], Arrays]:
+        """``obs`` ``(n_envs, obs_dim)`` -> per group ``(members, n_envs, logits_dim)``, and the next state,
+        each part ``(n_agents, n_envs, hidden)`` (given in agent order, returned in agent order)."""
+        state = tuple(part.copy() for part in state)
         out = []
         for layers, cols, agents in zip(self._views(), self.obs_index, self.groups):
             x = obs[:, cols].transpose(1, 0, 2)  # (members, n_envs, obs_dim)
@@ -101,16 +133,15 @@ class NumpyActors:
                 elif kind == "activation":
                     x = params(x)
                 else:
-                    weight, bias, weight_hh = params
-                    h, c = h_all[agents], c_all[agents]
-                    i, f, g, o = np.split(x @ weight + bias + h @ weight_hh, 4, axis=-1)
-                    c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(g)
-                    x = _sigmoid(o) * np.tanh(c)
-                    h_all[agents], c_all[agents] = x, c
+                    step, weights = params
+                    new = step(x, tuple(part[agents] for part in state), *weights)
+                    for part, value in zip(state, new):
+                        part[agents] = value
+                    x = new[0]
             out.append(x)
-        return out, (h_all, c_all)
+        return out, state
 
 
-def as_arrays(state: LSTMState) -> tuple[np.ndarray, np.ndarray]:
-    """A torch ``(h, c)`` on CPU as arrays, without a copy."""
-    return state[0].numpy(), state[1].numpy()
+def as_arrays(state: RNNState) -> Arrays:
+    """A torch state on CPU as arrays, without a copy."""
+    return tuple(part.numpy() for part in state)

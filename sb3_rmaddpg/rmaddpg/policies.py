@@ -27,9 +27,9 @@ from torch import nn
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_codec
-from sb3_rmaddpg.common.networks import GroupNet
+from sb3_rmaddpg.common.networks import RNN_CELLS, GroupNet
 from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
-from sb3_rmaddpg.common.type_aliases import LSTMState
+from sb3_rmaddpg.common.type_aliases import RNNState
 from sb3_rmaddpg.rmaddpg.numpy_actors import NumpyActors, as_arrays
 
 
@@ -40,8 +40,10 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     :param action_space: joint action space, laid out like the observation space
     :param lr_schedule: learning rate schedule (the same for actors and critics)
     :param net_arch: widths of the fully connected ReLU layers before the recurrent layer
-    :param lstm_hidden_size: width of the LSTM, or of the ReLU layer standing in for it in a
+    :param lstm_hidden_size: width of the LSTM (or GRU), or of the ReLU layer standing in for it in a
         non-recurrent network
+    :param rnn_type: the recurrent cell of actors and critics: ``"lstm"`` (the paper's; state ``(h, c)``) or
+        ``"gru"`` (state ``(h,)``)
     :param recurrent_actor: whether actors carry an LSTM state
     :param recurrent_critic: whether critics carry an LSTM state
     :param share_parameters: one actor per group of identical agents and one critic for all
@@ -67,6 +69,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         exploration_noise: float = 0.1,
         stored_actions: StoredActions = "one_hot",
         activation_fn: type[nn.Module] = nn.ReLU,
+        rnn_type: str = "lstm",
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -86,6 +89,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         self.exploration_noise = validation.number("exploration_noise", exploration_noise, 0)
         self.stored_actions = validation.choice("stored_actions", stored_actions, ("one_hot", "soft"))
         self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
+        self.rnn_type = validation.choice("rnn_type", rnn_type, tuple(RNN_CELLS))
+        self.state_parts = RNN_CELLS[rnn_type].state_parts
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -149,6 +154,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             self.lstm_hidden_size,
             recurrent,
             self.activation_fn,
+            self.rnn_type,
         )
 
     def _group_inputs(self) -> list[tuple[th.Tensor, th.Tensor]]:
@@ -184,27 +190,27 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             exploration_noise=self.exploration_noise,
             stored_actions=self.stored_actions,
             activation_fn=self.activation_fn,
+            rnn_type=self.rnn_type,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
         return data
 
     def actor_logits(
-        self, obs: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[list[th.Tensor], LSTMState]:
+        self, obs: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[list[th.Tensor], RNNState]:
         """Unroll every actor over ``obs`` ``(batch, time, obs_dim)``.
 
         :return: logits per group ``(members, batch, time, logits_dim)`` and the final state.
         """
         actors = self.actors_target if target else self.actors
-        logits, hs, cs = [], [], []
+        logits, finals = [], []
         for actor, (agents, columns) in zip(actors, self._group_inputs()):
             x = obs[..., columns].permute(2, 0, 1, 3)
-            out, (h, c) = actor(x, (state[0][agents], state[1][agents]))
+            out, final = actor(x, tuple(part[agents] for part in state))
             logits.append(out)
-            hs.append(h)
-            cs.append(c)
-        return logits, (th.cat(hs)[self.agent_perm], th.cat(cs)[self.agent_perm])
+            finals.append(final)
+        return logits, tuple(th.cat(parts)[self.agent_perm] for parts in zip(*finals))
 
     def _agent_order(self, per_group: list[th.Tensor]) -> th.Tensor:
         """Group outputs ``(members, *batch, width)`` -> ``(*batch, sum of widths)`` in agent order."""
@@ -224,8 +230,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
 
     def q_values(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
+        self, obs: th.Tensor, actions: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[th.Tensor, RNNState]:
         """Unroll every critic. ``obs``: ``(batch, time, obs_dim)``; ``actions``: ``(batch, time,
         action_dim)`` shared by all critics, or ``(n_agents, batch, time, action_dim)`` one per critic.
 
@@ -235,8 +241,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return q.squeeze(-1), state
 
     def critic_unroll(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
+        self, obs: th.Tensor, actions: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[th.Tensor, RNNState]:
         """:meth:`q_values` over a replayed history, keeping the state after every step.
 
         :return: Q-values ``(n_agents, batch, time)`` and each critic's state after each step, shaped
@@ -252,7 +258,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         actions: th.Tensor,
         next_obs: th.Tensor,
         next_actions: th.Tensor,
-        state: LSTMState,
+        state: RNNState,
     ) -> th.Tensor:
         """The target critics' value of step ``t``'s ``(next_obs, next_actions)`` one LSTM step from the
         state after the replayed step ``t`` of ``(obs, actions)`` (unrolled from ``state``), for every ``t``
@@ -263,7 +269,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         x, x_next = self._critic_input(obs, actions), self._critic_input(next_obs, next_actions)
         return self.critic_target.branch(x, x_next, state).squeeze(-1)
 
-    def q_step(self, obs: th.Tensor, actions: th.Tensor, states: LSTMState) -> th.Tensor:
+    def q_step(self, obs: th.Tensor, actions: th.Tensor, states: RNNState) -> th.Tensor:
         """Every online critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from
         ``states[..., t, :]``.
 
@@ -276,7 +282,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         x = self._critic_input(obs, actions)
         n_agents, batch, steps, _ = x.shape
         rows = (n_agents, batch * steps, -1)
-        q = self.critic.step(x.reshape(rows), (states[0].reshape(rows), states[1].reshape(rows)))
+        q = self.critic.step(x.reshape(rows), tuple(part.reshape(rows) for part in states))
         return q.view(n_agents, batch, steps)
 
     def replace_own_actions(self, buffer_actions: th.Tensor, own_actions: th.Tensor) -> th.Tensor:
@@ -289,8 +295,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
 
     @th.no_grad()
     def act(
-        self, obs: th.Tensor, state: LSTMState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        self, obs: th.Tensor, state: RNNState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """One step for ``obs`` ``(n_envs, obs_dim)``.
 
         On CPU it runs in NumPy (:mod:`~sb3_rmaddpg.rmaddpg.numpy_actors`: the same arithmetic at a
@@ -325,10 +331,10 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return self._numpy_twin
 
     def _act_numpy(
-        self, obs: np.ndarray, state: LSTMState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        self, obs: np.ndarray, state: RNNState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """:meth:`act` through :class:`NumpyActors`."""
-        logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
+        logits, next_state = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
         parts = [codec.act_numpy(lg, deterministic) for codec, lg in zip(self.codecs, logits)]
         # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
         flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for _, e in parts], axis=1)
@@ -336,7 +342,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return (
             self._env_actions([action for action, _ in parts]),
             encoding,
-            (th.from_numpy(h), th.from_numpy(c)),
+            tuple(th.from_numpy(part) for part in next_state),
         )
 
 
