@@ -129,6 +129,7 @@ POLICY_VALUES: dict[str, dict[type[Exception], list[Any]]] = {
     "gumbel_temperature": {V: [0.0, -1.0, NAN, INF], T: ["1"]},
     "exploration_noise": {V: [-0.1, NAN], T: ["x"]},
     "activation_fn": {T: ["relu", th.relu, None]},
+    "rnn_type": {V: ["GRU", "rnn", ""], T: [None, th.nn.GRU]},
     "optimizer_class": {T: ["adam", th.nn.Linear]},
     "optimizer_kwargs": {T: ["lr", [1]]},
 }

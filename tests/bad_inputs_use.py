@@ -30,6 +30,13 @@ def dict_model() -> RecurrentMADDPG:
 
 
 @cache
+def gru_model() -> RecurrentMADDPG:
+    """An R-MADDPG of GRUs: its state is (h,), with no cell state."""
+    kwargs = {**TINY_NET, "rnn_type": "gru"}
+    return RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=kwargs, seed=0)
+
+
+@cache
 def mlp_model() -> RecurrentMADDPG:
     """MADDPG: its actors have no state, so the state it takes is zero-width."""
     return RecurrentMADDPG("MlpPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=0)
@@ -152,6 +159,8 @@ _PREDICT_ROWS = [
     ("state one array", predict(joint_model, state=H), TypeError, "state must be a pair"),
     ("state three arrays", predict(joint_model, state=(H, H, H)), TypeError, "state must be a pair"),
     ("state strings", predict(joint_model, state=("h", "c")), TypeError, named("state[0]", "h")),
+    ("GRU state (h, c)", predict(gru_model, state=(H, H)), TypeError, r"state must be a 1-tuple \(h,\)"),
+    ("GRU state h alone", predict(gru_model, state=H), TypeError, r"state must be a 1-tuple \(h,\)"),
     (
         "MADDPG state of width 16",
         predict(mlp_model, state=(H, H)),

@@ -25,6 +25,8 @@ VARIANTS = {
     "burn_in": ("LstmPolicy", {}, {"sequence_length": 4, "burn_in": 2}),
     "stored": ("LstmPolicy", {}, {"sequence_length": 4, "hidden_state": "stored"}),
     "zero": ("LstmPolicy", {}, {"sequence_length": 4, "hidden_state": "zero"}),
+    "gru": ("LstmPolicy", {"rnn_type": "gru"}, {}),
+    "gru_stored": ("LstmPolicy", {"rnn_type": "gru"}, {"sequence_length": 4, "hidden_state": "stored"}),
 }
 
 

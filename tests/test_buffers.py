@@ -269,25 +269,30 @@ def test_termination_stops_bootstrapping_and_truncation_does_not(terminate):
     np.testing.assert_array_equal(samples.rewards[..., 0] * samples.mask, (t_sampled + 1) * samples.mask)
 
 
-def test_rollout_stores_the_states_it_acted_with():
-    """The stored start state of step t is the actor's (critic's) state after t steps of its episode."""
+@pytest.mark.parametrize("rnn_type", ["lstm", "gru"])
+def test_rollout_stores_the_states_it_acted_with(rnn_type):
+    """The stored start state of step t is the actor's (critic's) state after t steps of its episode: its
+    (h, c), or a GRU's h alone."""
     model = RecurrentMADDPG(
         "LstmPolicy",
         CountingEnv(horizon=5),
         sequence_length=3,
-        policy_kwargs=TINY_NET,
+        policy_kwargs={**TINY_NET, "rnn_type": rnn_type},
         **{**TINY, "learning_starts": 1_000},  # no training: the weights that acted are those we replay with
         seed=0,
     )
     model.learn(10)
     buffer, policy = model.replay_buffer, model.policy
+    parts = 2 if rnn_type == "lstm" else 1
+    assert buffer.actor_states.shape[2] == buffer.critic_states.shape[2] == parts
+    assert all(len(part) == parts for part in buffer.sample(4).states)
     obs = th.as_tensor(buffer.observations[:10, 0])  # two episodes of 5 steps, env 0
     actions = th.as_tensor(buffer.actions[:10, 0])
     for first in (0, 5):
         state = policy.initial_state(1)
         actor_state, critic_state = state
         for t in range(first, first + 5):
-            stored_actor = th.as_tensor(buffer.actor_states[t, 0])  # (2, n_agents, H)
+            stored_actor = th.as_tensor(buffer.actor_states[t, 0])  # (parts, n_agents, H)
             stored_critic = th.as_tensor(buffer.critic_states[t, 0])
             th.testing.assert_close(stored_actor, th.stack(actor_state)[:, :, 0])
             th.testing.assert_close(stored_critic, th.stack(critic_state)[:, :, 0])

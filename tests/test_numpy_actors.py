@@ -39,25 +39,30 @@ def assert_same_step(policy, obs: th.Tensor, state) -> None:
 def random_step(policy, n_envs: int = 5, seed: int = 0):
     rng = np.random.default_rng(seed)
     obs = th.as_tensor(rng.uniform(-1, 1, (n_envs, policy.obs_dim)), dtype=th.float32)
-    h, c = policy.initial_state(n_envs).actor
-    return obs, (h + th.as_tensor(rng.normal(size=h.shape), dtype=th.float32), c - 0.5)
+    zeros = policy.initial_state(n_envs).actor
+    return obs, tuple(part + th.as_tensor(rng.normal(size=part.shape), dtype=th.float32) for part in zeros)
 
 
-@pytest.mark.parametrize("policy", ["MlpPolicy", "LstmPolicy"])
+@pytest.mark.parametrize(
+    ("policy", "rnn_type"), [("MlpPolicy", "lstm"), ("LstmPolicy", "lstm"), ("LstmPolicy", "gru")]
+)
 @pytest.mark.parametrize("share_parameters", [False, True])
 @pytest.mark.parametrize("env", [ThreeAgentEnv, BoxTeamEnv, TinyParallelEnv])
 @pytest.mark.parametrize("activation_fn", [nn.ReLU, nn.Tanh])
-def test_numpy_step_equals_torch_step(policy, share_parameters, env, activation_fn):
+def test_numpy_step_equals_torch_step(policy, rnn_type, share_parameters, env, activation_fn):
     kwargs = {**TINY_NET, "share_parameters": share_parameters, "activation_fn": activation_fn}
+    kwargs["rnn_type"] = rnn_type
     model = RecurrentMADDPG(policy, env(), policy_kwargs=kwargs, seed=0)
     assert model.policy._numpy_actors() is not None
     assert_same_step(model.policy, *random_step(model.policy))
 
 
-def test_saturated_lstm_gates_act_as_torch_without_overflow(recwarn):
+@pytest.mark.parametrize("rnn_type", ["lstm", "gru"])
+def test_saturated_gates_act_as_torch_without_overflow(recwarn, rnn_type):
     """Gate pre-activations far beyond float32's exp range (weights blown up by a bad update) still give
     torch's step, and no overflow warning on every step."""
-    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=0)
+    kwargs = {**TINY_NET, "rnn_type": rnn_type}
+    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=kwargs, seed=0)
     with th.no_grad():
         for p in model.policy.actors.parameters():
             p.mul_(1e4)
@@ -89,14 +94,16 @@ def test_sampled_actions_follow_the_actors_softmax():
     )  # one-hot of the action taken
 
 
-def test_views_follow_updates_loads_and_copies():
-    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=0, **TINY)
+@pytest.mark.parametrize("rnn_type", ["lstm", "gru"])
+def test_views_follow_updates_loads_and_copies(rnn_type):
+    kwargs = {**TINY_NET, "rnn_type": rnn_type}
+    model = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=kwargs, seed=0, **TINY)
     policy = model.policy
     step = random_step(policy)
     policy.act(*step, deterministic=True)  # views built before the weights change
     model.learn(40)  # optimiser steps and soft updates write into the parameters
     assert_same_step(policy, *step)
-    other = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=TINY_NET, seed=1)
+    other = RecurrentMADDPG("LstmPolicy", BoxTeamEnv(), policy_kwargs=kwargs, seed=1)
     policy.load_state_dict(other.policy.state_dict())
     assert_same_step(policy, *step)
     twin = copy.deepcopy(policy)

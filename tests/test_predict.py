@@ -25,6 +25,8 @@ def two_observations(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     ("policy", "net_kwargs", "recurrent_actor"),
     [
         ("LstmPolicy", {}, True),
+        ("LstmPolicy", {"rnn_type": "gru"}, True),
+        ("LstmPolicy", {"rnn_type": "gru", "recurrent_actor": False}, False),
         ("LstmPolicy", {"recurrent_critic": False}, True),
         ("LstmPolicy", {"recurrent_actor": False}, False),
         ("MlpPolicy", {}, False),
@@ -35,8 +37,8 @@ def test_state_is_carried_and_reset_on_episode_start(policy, net_kwargs, recurre
     obs0, obs1 = two_observations()
     action0, state = model.predict(obs0, deterministic=True)
     assert action0.shape == (2, 2) and model.action_space.contains(action0)
-    width = 16 if recurrent_actor else 0
-    assert [s.shape for s in state] == [(2, 1, width), (2, 1, width)]
+    width, parts = 16 if recurrent_actor else 0, 1 if net_kwargs.get("rnn_type") == "gru" else 2
+    assert [s.shape for s in state] == [(2, 1, width)] * parts  # a GRU's state is (h,): no cell state
 
     carried, carried_state = model.predict(obs1, state=state, deterministic=True)
     fresh, fresh_state = model.predict(obs1, deterministic=True)

@@ -40,7 +40,9 @@ def assert_same_optimizers(a: th.optim.Optimizer, b: th.optim.Optimizer) -> None
             assert th.equal(state_a[key][name], state_b[key][name]), (key, name)
 
 
-@pytest.mark.parametrize("variant", ["mlp", "lstm", "critic_only", "actor_only", "shared", "stored"])
+@pytest.mark.parametrize(
+    "variant", ["mlp", "lstm", "critic_only", "actor_only", "shared", "stored", "gru", "gru_stored"]
+)
 def test_load_gives_identical_deterministic_actions(tmp_path, variant):
     model = make_model(variant)
     model.learn(60)
@@ -103,28 +105,42 @@ def test_continued_training_is_identical_after_load(tmp_path):
     assert any(not th.equal(after[k], v) for k, v in params_of(model).items())
 
 
-def test_replay_buffer_roundtrip(tmp_path):
-    model = make_model("stored")
+@pytest.mark.parametrize("variant", ["stored", "gru_stored"])
+def test_replay_buffer_roundtrip(tmp_path, variant):
+    model = make_model(variant)
     model.learn(40)
     model.save_replay_buffer(tmp_path / "buffer")
-    other = make_model("stored", seed=1)
+    other = make_model(variant, seed=1)
     other.load_replay_buffer(tmp_path / "buffer.pkl")
     saved, loaded = model.replay_buffer, other.replay_buffer
     for name in ("pos", "full", "max_episode_length"):
         assert getattr(loaded, name) == getattr(saved, name), name
     for name in STEP_ARRAYS:
         np.testing.assert_array_equal(getattr(saved, name), getattr(loaded, name))
+    assert np.count_nonzero(saved.actor_states) and np.count_nonzero(saved.critic_states)
 
 
-@pytest.mark.parametrize("policy_class", [LstmPolicy, MlpPolicy])
-def test_policy_save_and_load(tmp_path, policy_class):
-    net_kwargs = {**TINY_NET, "optimizer_kwargs": {"eps": 1e-5}, "lstm_hidden_size": 8}
+def test_lstm_buffer_is_refused_by_a_gru_model(tmp_path):
+    """A GRU model stores (h,) states where an LSTM's buffer holds (h, c): loading says so, not 'damaged'."""
+    model = make_model("stored")
+    model.learn(12)
+    model.save_replay_buffer(tmp_path / "buffer")
+    with pytest.raises(ValueError, match=r"state_parts is 2 in the file but 1 .*same rnn_type"):
+        make_model("gru_stored").load_replay_buffer(tmp_path / "buffer.pkl")
+
+
+@pytest.mark.parametrize(
+    ("policy_class", "rnn_type"), [(LstmPolicy, "lstm"), (LstmPolicy, "gru"), (MlpPolicy, "lstm")]
+)
+def test_policy_save_and_load(tmp_path, policy_class, rnn_type):
+    net_kwargs = {**TINY_NET, "optimizer_kwargs": {"eps": 1e-5}, "lstm_hidden_size": 8, "rnn_type": rnn_type}
     model = RecurrentMADDPG(policy_class, arrival(2), policy_kwargs=net_kwargs, seed=0, **TINY)
     model.learn(40)
     model.policy.save(tmp_path / "policy.zip")
     policy = policy_class.load(tmp_path / "policy.zip")
     assert type(policy) is policy_class
     assert policy.actor_optimizer.defaults["eps"] == 1e-5 and policy.lstm_hidden_size == 8
+    assert policy.rnn_type == rnn_type
     assert_same_params(params_of(model), dict(policy.state_dict()))
     obs = th.as_tensor(model.policy.joint.flatten_obs(arrival(3, seed=2).reset()))
     state = model.policy.initial_state(3).actor
