@@ -36,31 +36,56 @@ ARRIVAL_ENV = {"observability": "partial", "comm_budget": 20, "max_steps": 100}
 PAPER = {"learning_rate": 0.01, "gamma": 0.95, "tau": 0.01}
 
 
-def worker(batch_sizes: list[int], updates: int, threads: int) -> dict[str, float]:
+def filled_model(
+    batch: int,
+    policy_kwargs: dict[str, Any] | None = None,
+    model_kwargs: dict[str, Any] | None = None,
+    device: str = "cpu",
+) -> Any:
+    """An R-MADDPG (the paper's settings, then ``model_kwargs``) whose buffer holds ``batch`` seeded arrival
+    episodes and which has not been updated yet."""
+    from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
+
+    model = RecurrentMADDPG(
+        "LstmPolicy",
+        make_arrival_vec_env(16, seed=0, **ARRIVAL_ENV),
+        batch_size=batch,
+        learning_starts=10**9,  # only collect
+        buffer_size=batch * 100,
+        seed=0,
+        device=device,
+        policy_kwargs=policy_kwargs,
+        **{**PAPER, **(model_kwargs or {})},
+    )
+    model.learn(batch * 100)
+    return model
+
+
+def worker(
+    batch_sizes: list[int],
+    updates: int,
+    threads: int,
+    policy_kwargs: dict[str, Any] | None = None,
+    model_kwargs: dict[str, Any] | None = None,
+    device: str = "cpu",
+) -> dict[str, float]:
     """Milliseconds per update (median of ``updates``) per batch size, for the sb3_rmaddpg on the path:
-    ``"<batch>"`` is the process's CPU time (steady under load with one thread), ``"<batch>_wall"`` wall time.
+    ``"<batch>"`` is the process's CPU time (steady under load with one thread), ``"<batch>_wall"`` wall time
+    (the measure on a GPU: every update ends by copying its losses to the host), ``"<batch>_first_s"`` the
+    first update's wall seconds (a compiled update's compile time). ``policy_kwargs`` and ``model_kwargs`` go
+    to the R-MADDPG model, whose defaults are the paper's.
     """
     import numpy as np
     import torch as th
 
-    from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
-
     th.set_num_threads(threads)
     result = {}
     for batch in batch_sizes:
-        model = RecurrentMADDPG(
-            "LstmPolicy",
-            make_arrival_vec_env(16, seed=0, **ARRIVAL_ENV),
-            batch_size=batch,
-            learning_starts=10**9,  # only collect
-            buffer_size=batch * 100,
-            seed=0,
-            device="cpu",
-            **PAPER,
-        )
-        model.learn(batch * 100)
+        model = filled_model(batch, policy_kwargs, model_kwargs, device)
         np.random.seed(0)
+        start_wall = time.perf_counter()
         model.train(1, batch)  # warm-up
+        result[f"{batch}_first_s"] = time.perf_counter() - start_wall
         cpu, wall = [], []
         for _ in range(updates):
             start_cpu, start_wall = time.process_time(), time.perf_counter()
@@ -106,9 +131,12 @@ def export_tree(repo: Path, commit: str, directory: Path) -> str:
     return full
 
 
-def run_worker(tree: Path, batch_sizes: list[int], updates: int, threads: int) -> dict[str, Any]:
-    """:func:`worker` run by :func:`call_in_tree`."""
-    return call_in_tree(tree, __file__, f"worker({batch_sizes!r}, {updates}, {threads})", threads)
+def run_worker(
+    tree: Path, batch_sizes: list[int], updates: int, threads: int, *options: Any
+) -> dict[str, Any]:
+    """:func:`worker` run by :func:`call_in_tree`; ``options`` are its further arguments (literals)."""
+    args = ", ".join(map(repr, [batch_sizes, updates, threads, *options]))
+    return call_in_tree(tree, __file__, f"worker({args})", threads)
 
 
 def bench_update(

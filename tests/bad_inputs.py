@@ -79,6 +79,7 @@ ALGORITHM_VALUES: dict[str, dict[type[Exception], list[Any]]] = {
     "max_grad_norm": {V: [0, -1.0, NAN, INF], T: ["0.5", None]},
     "actor_regularization": {V: [-1e-3, NAN], T: ["0"]},
     "divergence_threshold": {V: [0, -1.0, NAN], T: ["1e6"]},
+    "compile_update": {T: ["yes", 1, None]},
     "sequence_length": {V: [0, -1, 2.5], T: ["4"]},
     "hidden_state": {V: ["last", "Stored"], T: [None, 1]},
     "burn_in": {V: [-1, 2.5], T: ["2"]},

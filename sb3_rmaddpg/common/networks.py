@@ -72,6 +72,9 @@ class GroupRNN(nn.Module):
         the output ``(batch, time, hidden)`` and the final state's parts."""
         raise NotImplementedError
 
+    # A compiled update (compile_update) runs the native kernel as it is: inductor would unroll it step by
+    # step into the graph, and an update with it inside did not finish compiling in 15 minutes.
+    @th.compiler.disable
     def forward(self, x: th.Tensor, state: RNNState) -> tuple[th.Tensor, RNNState]:
         """Unroll over time. ``x``: ``(members, batch, time, in)``; state parts: ``(members, batch, hidden)``.
 
@@ -133,6 +136,7 @@ class GroupLSTM(GroupRNN):
     def states(self, x: th.Tensor, outputs: th.Tensor, state: RNNState) -> RNNState:
         return outputs, self.cell_states(x, outputs, state)
 
+    @th.compiler.disable  # as the kernel: its loop over time would be unrolled into a compiled graph
     @th.no_grad()
     def cell_states(self, x: th.Tensor, outputs: th.Tensor, state: RNNState) -> th.Tensor:
         """The cell state after every step ``(members, batch, time, hidden)``, without gradient.

@@ -13,6 +13,7 @@ real step ``t - 1``, with agent ``i``'s current soft action and the others' repl
 steps run for all ``t`` at once, time folded into the batch.
 """
 
+from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -57,6 +58,9 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
     :param divergence_threshold: an update that makes any weight non-finite or larger than this in
         absolute value is undone and stops training (see
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
+    :param compile_update: run each update through ``torch.compile`` (inductor; compiled on the first update,
+        again when a batch's shape is new). The native LSTM/GRU kernels stay eager (compiling them unrolls
+        every step into the graph). Off by default: ``benchmarks/speed/rnn.py`` measures it against eager
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
@@ -84,6 +88,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         hidden_state: HiddenStateMode = "stored",
         burn_in: int = 0,
         divergence_threshold: float = DIVERGENCE_THRESHOLD,
+        compile_update: bool = False,
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
@@ -100,6 +105,10 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         self.actor_regularization = validation.number("actor_regularization", actor_regularization, 0)
         self.divergence_threshold = validation.number(
             "divergence_threshold", divergence_threshold, 0, low_open=True
+        )
+        self.compile_update = validation.boolean("compile_update", compile_update)
+        self._compiled_update: Callable[[RecurrentSequenceSamples], tuple[np.ndarray, np.ndarray]] | None = (
+            None
         )
         super().__init__(
             policy,
@@ -140,9 +149,10 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             [self.policy.actor_optimizer, self.policy.critic_optimizer],
             self.divergence_threshold,
         )
+        update = self._update_function()
         for _ in range(gradient_steps):
             with guard.update(f"Update {self._n_updates}", self._describe_diverged):
-                critic_loss, actor_loss = self._update(self.replay_buffer.sample(batch_size))
+                critic_loss, actor_loss = update(self.replay_buffer.sample(batch_size))
             critic_losses.append(critic_loss)
             actor_losses.append(actor_loss)
             self._n_updates += 1
@@ -153,6 +163,18 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         for agent, critic, actor in zip(self.policy.joint.agents, critic_mean, actor_mean):
             self.logger.record(f"train/critic_loss_{agent}", float(critic))
             self.logger.record(f"train/actor_loss_{agent}", float(actor))
+
+    def _update_function(self) -> Callable[[RecurrentSequenceSamples], tuple[np.ndarray, np.ndarray]]:
+        """:meth:`_update`, or with ``compile_update`` its ``torch.compile``, built on first use (a compiled
+        function is not saved: a loaded model compiles it again)."""
+        if not self.compile_update:
+            return self._update
+        if self._compiled_update is None:
+            self._compiled_update = th.compile(self._update)
+        return self._compiled_update
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_compiled_update"]
 
     def _check_finite(self, losses: th.Tensor, name: str) -> None:
         """Stop before a non-finite loss is back-propagated, naming the agent and the loss (``train``'s
