@@ -204,15 +204,6 @@ def main(argv: list[str] | None = None) -> None:
 
     machine = machine_info()
     result = bench(names, batch_sizes, updates, rounds, args.threads, args.main)
-    numerics, profiles = {}, {}
-    for rnn_type in ("lstm", "gru"):
-        if not args.no_compile:
-            call = f"compile_difference({batch_sizes[0]}, 3, {rnn_type!r})"
-            numerics[rnn_type] = call_in_tree(ROOT, __file__, call, 1)
-        profiles[rnn_type] = call_in_tree(
-            ROOT, __file__, f"profile_update({batch_sizes[0]}, {rnn_type!r})", 1
-        )
-    machine["load_average_1min_end"] = os.getloadavg()[0]
     output = args.output or RESULTS / ("speed_rnn_quick.json" if args.quick else "speed_rnn.json")
     report = {
         "machine": machine,
@@ -223,10 +214,20 @@ def main(argv: list[str] | None = None) -> None:
             "threads": args.threads,
         },
         "result": result,
-        "compiled_against_eager": numerics,
-        "profile": profiles,
+        "compiled_against_eager": {},
+        "profile": {},
     }
     output.parent.mkdir(parents=True, exist_ok=True)
+    numerics, profiles = report["compiled_against_eager"], report["profile"]
+    for rnn_type in ("lstm", "gru"):
+        output.write_text(json.dumps(report, indent=2) + "\n")  # the timings are kept if what follows fails
+        if not args.no_compile:
+            call = f"compile_difference({batch_sizes[0]}, 3, {rnn_type!r})"
+            numerics[rnn_type] = call_in_tree(ROOT, __file__, call, 1)
+        profiles[rnn_type] = call_in_tree(
+            ROOT, __file__, f"profile_update({batch_sizes[0]}, {rnn_type!r})", 1
+        )
+    machine["load_average_1min_end"] = os.getloadavg()[0]
     output.write_text(json.dumps(report, indent=2) + "\n")
     load = f"{machine['load_average_1min']:.0f}-{machine['load_average_1min_end']:.0f}"
     title = (
