@@ -7,8 +7,9 @@ repository, LSTM, eager: today's code), and this tree's ``lstm``, ``gru``, ``lst
 from round to round so that load drifts hit all alike. Reported per batch size: the medians over rounds,
 and the median over rounds of each round's ratios (GRU over LSTM, compiled over eager, each over main), so
 a ratio compares runs of the same round; a compiled configuration's compile time is its first update's wall
-time less the eager one's. Then the numerical difference of compiled against eager (losses and parameters
-after ``--updates`` updates from the same model and batches), and a profile of one eager update of each cell
+time less the eager one's. Then compiled against eager within one process: the numerical difference (losses
+and weights after 3 updates from the same model and batches) and updates timed alternately (the ratio least
+hit by the shared machine's load drifts), and a profile of one eager update of each cell
 (top operators by self CPU time, and the native kernels' share), which says what compiling can reach: the
 native LSTM/GRU kernels stay eager.
 
@@ -21,6 +22,7 @@ import json
 import os
 import statistics
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -48,33 +50,51 @@ RATIOS = {
 }
 
 
-def compile_difference(batch: int, updates: int, rnn_type: str) -> dict[str, Any]:
-    """Losses after each of ``updates`` updates, eager and compiled, from the same filled model and the same
-    batches, and the largest parameter difference after them (run in a subprocess of this tree)."""
+def compile_difference(batch: int, updates: int, rnn_type: str, timed: int = 6) -> dict[str, Any]:
+    """Compiled against eager in one process (run in a subprocess of this tree): the losses of ``updates``
+    updates from the same filled model on the same batches, how far the weights' changes differ, then
+    ``timed`` more updates of each, alternating, so that the load hits both alike: CPU ms per update and the
+    median of the pairs' eager / compiled ratios."""
     import numpy as np
     import torch as th
 
     from benchmarks.update_speed import filled_model
 
     th.set_num_threads(1)
-    losses, params = {}, {}
-    for compiled in (False, True):
-        model = filled_model(batch, {"rnn_type": rnn_type}, {"compile_update": compiled})
+    models = {c: filled_model(batch, {"rnn_type": rnn_type}, {"compile_update": c}) for c in (False, True)}
+    start = {k: v.clone() for k, v in models[False].policy.state_dict().items()}
+    losses: dict[bool, list[list[float]]] = {}
+    for compiled, model in models.items():
         np.random.seed(0)
         losses[compiled] = []
         for _ in range(updates):
             model.train(1, batch)
             logged = model.logger.name_to_value
             losses[compiled].append([logged["train/critic_loss"], logged["train/actor_loss"]])
-        params[compiled] = model.policy.state_dict()
+    moved = {
+        c: th.cat([(m.policy.state_dict()[k] - v).flatten() for k, v in start.items()])
+        for c, m in models.items()
+    }
+    difference = (moved[True] - moved[False]).abs()
+    times: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(timed):
+        for compiled, model in models.items():
+            begin = time.process_time()
+            model.train(1, batch)
+            times[compiled].append(1000 * (time.process_time() - begin))
     eager, compiled_losses = np.array(losses[False]), np.array(losses[True])
     return {
         "losses_eager": losses[False],
         "losses_compiled": losses[True],
         "max_loss_relative_difference": float(np.max(np.abs(compiled_losses - eager) / np.abs(eager))),
-        "max_parameter_difference": max(
-            float((params[True][k] - v).abs().max()) for k, v in params[False].items()
-        ),
+        # Adam's first steps are about lr whatever a gradient's size, so a near-zero gradient component whose
+        # sign float32 rounding decides moves a weight by up to 2 lr per update: the norm says more
+        "max_weight_difference": float(difference.max()),
+        "weight_change_relative_difference": float((moved[True] - moved[False]).norm() / moved[False].norm()),
+        "weights_differing_over_1e-3": float((difference > 1e-3).float().mean()),
+        "interleaved_eager_cpu_ms": times[False],
+        "interleaved_compiled_cpu_ms": times[True],
+        "interleaved_speedup": statistics.median(e / c for e, c in zip(times[False], times[True])),
     }
 
 

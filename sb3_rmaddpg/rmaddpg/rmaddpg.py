@@ -34,6 +34,8 @@ from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy, RMADDPGPolicy
 
 SelfRecurrentMADDPG = TypeVar("SelfRecurrentMADDPG", bound="RecurrentMADDPG")
+#: One update on a batch, returning the per-agent critic and actor losses.
+UpdateFunction = Callable[[RecurrentSequenceSamples], tuple[np.ndarray, np.ndarray]]
 
 
 class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
@@ -60,7 +62,8 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
     :param compile_update: run each update through ``torch.compile`` (inductor; compiled on the first update,
         again when a batch's shape is new). The native LSTM/GRU kernels stay eager (compiling them unrolls
-        every step into the graph). Off by default: ``benchmarks/speed/rnn.py`` measures it against eager
+        every step into the graph). Off by default: ``python -m benchmarks.speed rnn`` measures it against
+        eager, with its compile time
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
@@ -107,9 +110,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             "divergence_threshold", divergence_threshold, 0, low_open=True
         )
         self.compile_update = validation.boolean("compile_update", compile_update)
-        self._compiled_update: Callable[[RecurrentSequenceSamples], tuple[np.ndarray, np.ndarray]] | None = (
-            None
-        )
+        self._compiled_update: UpdateFunction | None = None
         super().__init__(
             policy,
             env,
@@ -164,7 +165,7 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
             self.logger.record(f"train/critic_loss_{agent}", float(critic))
             self.logger.record(f"train/actor_loss_{agent}", float(actor))
 
-    def _update_function(self) -> Callable[[RecurrentSequenceSamples], tuple[np.ndarray, np.ndarray]]:
+    def _update_function(self) -> UpdateFunction:
         """:meth:`_update`, or with ``compile_update`` its ``torch.compile``, built on first use (a compiled
         function is not saved: a loaded model compiles it again)."""
         if not self.compile_update:
