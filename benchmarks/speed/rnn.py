@@ -7,9 +7,10 @@ repository, LSTM, eager: today's code), and this tree's ``lstm``, ``gru``, ``lst
 from round to round so that load drifts hit all alike. Reported per batch size: the medians over rounds,
 and the median over rounds of each round's ratios (GRU over LSTM, compiled over eager, each over main), so
 a ratio compares runs of the same round; a compiled configuration's compile time is its first update's wall
-time less the eager one's. Then compiled against eager within one process: the numerical difference (losses
-and weights after 3 updates from the same model and batches) and updates timed alternately (the ratio least
-hit by the shared machine's load drifts), and a profile of one eager update of each cell
+time less the eager one's. Then, within one process each, GRU against LSTM and compiled against eager
+timed by alternating updates (the ratios least hit by a shared machine's load drifts, which move the
+subprocess rounds' ratios by tens of percent), the numerical difference of compiled against eager (losses
+and weights after 3 updates from the same model and batches), and a profile of one eager update of each cell
 (top operators by self CPU time, and the native kernels' share), which says what compiling can reach: the
 native LSTM/GRU kernels stay eager.
 
@@ -50,11 +51,42 @@ RATIOS = {
 }
 
 
+def alternate(models: dict[str, Any], batch: int, timed: int) -> dict[str, Any]:
+    """CPU ms of ``timed`` updates of each of ``models`` (already warm), taking turns so that the load hits
+    all alike, and for the first model the median over turns of its time over each other's."""
+    times: dict[str, list[float]] = {name: [] for name in models}
+    for _ in range(timed):
+        for name, model in models.items():
+            begin = time.process_time()
+            model.train(1, batch)
+            times[name].append(1000 * (time.process_time() - begin))
+    first, *others = times
+    speedups = {
+        f"{other}_vs_{first}": statistics.median(b / o for b, o in zip(times[first], times[other]))
+        for other in others
+    }
+    return {"cpu_ms": times, **speedups}
+
+
+def gru_against_lstm(batch: int, timed: int = 6) -> dict[str, Any]:
+    """Eager LSTM and GRU updates timed alternately in one process (run in a subprocess of this tree)."""
+    import numpy as np
+    import torch as th
+
+    from benchmarks.update_speed import filled_model
+
+    th.set_num_threads(1)
+    models = {rnn_type: filled_model(batch, {"rnn_type": rnn_type}) for rnn_type in ("lstm", "gru")}
+    np.random.seed(0)
+    for model in models.values():
+        model.train(1, batch)  # warm-up
+    return alternate(models, batch, timed)
+
+
 def compile_difference(batch: int, updates: int, rnn_type: str, timed: int = 6) -> dict[str, Any]:
     """Compiled against eager in one process (run in a subprocess of this tree): the losses of ``updates``
     updates from the same filled model on the same batches, how far the weights' changes differ, then
-    ``timed`` more updates of each, alternating, so that the load hits both alike: CPU ms per update and the
-    median of the pairs' eager / compiled ratios."""
+    ``timed`` more updates of each, taking turns (:func:`alternate`)."""
     import numpy as np
     import torch as th
 
@@ -76,12 +108,6 @@ def compile_difference(batch: int, updates: int, rnn_type: str, timed: int = 6) 
         for c, m in models.items()
     }
     difference = (moved[True] - moved[False]).abs()
-    times: dict[bool, list[float]] = {False: [], True: []}
-    for _ in range(timed):
-        for compiled, model in models.items():
-            begin = time.process_time()
-            model.train(1, batch)
-            times[compiled].append(1000 * (time.process_time() - begin))
     eager, compiled_losses = np.array(losses[False]), np.array(losses[True])
     return {
         "losses_eager": losses[False],
@@ -92,9 +118,7 @@ def compile_difference(batch: int, updates: int, rnn_type: str, timed: int = 6) 
         "max_weight_difference": float(difference.max()),
         "weight_change_relative_difference": float((moved[True] - moved[False]).norm() / moved[False].norm()),
         "weights_differing_over_1e-3": float((difference > 1e-3).float().mean()),
-        "interleaved_eager_cpu_ms": times[False],
-        "interleaved_compiled_cpu_ms": times[True],
-        "interleaved_speedup": statistics.median(e / c for e, c in zip(times[False], times[True])),
+        "alternating": alternate({"eager": models[False], "compiled": models[True]}, batch, timed),
     }
 
 
@@ -171,8 +195,9 @@ def bench(
     return {"main_commit": commit, "threads": threads, "runs": runs, "summary": summary}
 
 
-def plot(result: dict[str, Any], names: list[str], path: Path, title: str) -> None:
-    """CPU milliseconds per update of every configuration, per batch size, with the ratios as labels."""
+def plot(result: dict[str, Any], names: list[str], path: Path, title: str, notes: list[str]) -> None:
+    """CPU milliseconds per update of every configuration, per batch size, with the ratios as labels and
+    ``notes`` (the alternating ratios) in a corner."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,6 +218,7 @@ def plot(result: dict[str, Any], names: list[str], path: Path, title: str) -> No
         text = "\n".join(f"{k}: {s['cpu_' + k]:.2f}x" for k in ratios)
         ax.text(x, -0.12, text, transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=7)
     ax.set_xticks(range(len(batches)), [f"{b} episodes, {result['threads']} thread(s)" for b in batches])
+    ax.text(0.99, 0.98, "\n".join(notes), transform=ax.transAxes, ha="right", va="top", fontsize=8)
     ax.set_ylabel("CPU ms per update (median over rounds)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
@@ -239,6 +265,10 @@ def main(argv: list[str] | None = None) -> None:
     }
     output.parent.mkdir(parents=True, exist_ok=True)
     numerics, profiles = report["compiled_against_eager"], report["profile"]
+    output.write_text(json.dumps(report, indent=2) + "\n")  # the timings are kept if what follows fails
+    report["gru_against_lstm_alternating"] = call_in_tree(
+        ROOT, __file__, f"gru_against_lstm({batch_sizes[0]})", 1
+    )
     for rnn_type in ("lstm", "gru"):
         output.write_text(json.dumps(report, indent=2) + "\n")  # the timings are kept if what follows fails
         if not args.no_compile:
@@ -254,8 +284,18 @@ def main(argv: list[str] | None = None) -> None:
         f"R-MADDPG update, arrival, 2 agents: GRU/LSTM, compiled/eager, vs main {result['main_commit'][:7]} "
         f"({machine['date'][:16]} UTC, load {load})"
     )
-    plot(result, names, output.with_suffix(".png"), title)
-    print(json.dumps({"summary": result["summary"], "compiled_against_eager": numerics}, indent=2))
+    alternating = {"gru_against_lstm": report["gru_against_lstm_alternating"]}
+    alternating.update(
+        {f"{rnn_type}_compiled_against_eager": n["alternating"] for rnn_type, n in numerics.items()}
+    )
+    notes = ["alternating in one process:"] + [
+        f"{key}: {value:.2f}x"
+        for entry in alternating.values()
+        for key, value in entry.items()
+        if key != "cpu_ms"
+    ]
+    plot(result, names, output.with_suffix(".png"), title, notes)
+    print(json.dumps({"summary": result["summary"], "alternating": alternating}, indent=2))
     for rnn_type, prof in profiles.items():
         print(f"{rnn_type}: native kernel forward {prof['native_kernel_forward_share']:.0%} of the update")
     print(f"wrote {output} and {output.with_suffix('.png')}")
