@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> None:
         f"{key}: {value:.2f}x"
         for entry in alternating.values()
         for key, value in entry.items()
-        if key != "cpu_ms"
+        if key.endswith(("_vs_lstm", "_vs_eager"))
     ]
     plot(result, names, output.with_suffix(".png"), title, notes)
     print(json.dumps({"summary": result["summary"], "alternating": alternating}, indent=2))
