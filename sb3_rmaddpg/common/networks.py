@@ -44,8 +44,9 @@ class GroupLinear(nn.Module):
 
 
 class GroupRNN(nn.Module):
-    """A single-layer recurrent cell per member, unrolled by torch's native kernel (one fused C++ loop on CPU,
-    cuDNN on a GPU), one call per member; shared parameters fold all members into one batch.
+    """A single-layer recurrent cell per member, unrolled by torch's native kernel (cuDNN on a GPU; on CPU
+    oneDNN's fused LSTM, and for the GRU ATen's C++ loop over steps), one call per member; shared parameters
+    fold all members into one batch.
 
     The weights keep their stacked layout (``input_proj`` is a :class:`GroupLinear` to the gates,
     ``weight_hh`` is ``(members, hidden, n_gates * hidden)``); the kernel reads per-member views of them, so

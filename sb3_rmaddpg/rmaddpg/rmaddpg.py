@@ -62,8 +62,8 @@ class RecurrentMADDPG(MultiAgentOffPolicyAlgorithm):
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
     :param compile_update: run each update through ``torch.compile`` (inductor; compiled on the first update,
         again when a batch's shape is new). The native LSTM/GRU kernels stay eager (compiling them unrolls
-        every step into the graph). Off by default: ``python -m benchmarks.speed rnn`` measures it against
-        eager, with its compile time
+        every step into the graph). Off by default: on CPU it was no faster than eager (0.92-0.99x at 64
+        episodes, 1 thread) after compiling for 15-35 s (``python -m benchmarks.speed rnn``)
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
