@@ -79,6 +79,7 @@ ALGORITHM_VALUES: dict[str, dict[type[Exception], list[Any]]] = {
     "max_grad_norm": {V: [0, -1.0, NAN, INF], T: ["0.5", None]},
     "actor_regularization": {V: [-1e-3, NAN], T: ["0"]},
     "divergence_threshold": {V: [0, -1.0, NAN], T: ["1e6"]},
+    "compile_update": {T: ["yes", 1, None]},
     "sequence_length": {V: [0, -1, 2.5], T: ["4"]},
     "hidden_state": {V: ["last", "Stored"], T: [None, 1]},
     "burn_in": {V: [-1, 2.5], T: ["2"]},
@@ -129,6 +130,7 @@ POLICY_VALUES: dict[str, dict[type[Exception], list[Any]]] = {
     "gumbel_temperature": {V: [0.0, -1.0, NAN, INF], T: ["1"]},
     "exploration_noise": {V: [-0.1, NAN], T: ["x"]},
     "activation_fn": {T: ["relu", th.relu, None]},
+    "rnn_type": {V: ["GRU", "rnn", ""], T: [None, th.nn.GRU]},
     "optimizer_class": {T: ["adam", th.nn.Linear]},
     "optimizer_kwargs": {T: ["lr", [1]]},
 }

@@ -25,6 +25,7 @@ keeps every target action a valid relaxed sample and only spreads it over nearby
 actions the tanh keeps it within bounds, as TD3's clipping does.
 """
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -44,6 +45,9 @@ from sb3_rmaddpg.common.returns import lambda_targets, n_step_targets
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
 from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy, RMADDPGPolicy
+
+#: One update on a batch (and whether it moves the actors), returning the per-agent critic and actor losses.
+UpdateFunction = Callable[[RecurrentSequenceSamples, bool], tuple[np.ndarray, np.ndarray | None]]
 
 
 class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
@@ -69,6 +73,10 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
     :param divergence_threshold: an update that makes any weight non-finite or larger than this in
         absolute value is undone and stops training (see
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
+    :param compile_update: run each update through ``torch.compile`` (inductor; compiled on the first update,
+        again when a batch's shape is new). The native LSTM/GRU kernels stay eager (compiling them unrolls
+        every step into the graph). Off by default: on CPU it was no faster than eager (0.92-0.99x at 64
+        episodes, 1 thread) after compiling for 15-35 s (``python -m benchmarks.speed rnn``)
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     :param policy_delay: critic updates per update of the actors and of all target networks
@@ -107,6 +115,7 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         hidden_state: HiddenStateMode = "stored",
         burn_in: int = 0,
         divergence_threshold: float = DIVERGENCE_THRESHOLD,
+        compile_update: bool = False,
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
@@ -153,6 +162,8 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         self.divergence_threshold = validation.number(
             "divergence_threshold", divergence_threshold, 0, low_open=True
         )
+        self.compile_update = validation.boolean("compile_update", compile_update)
+        self._compiled_update: UpdateFunction | None = None
         super().__init__(
             policy,
             env,
@@ -191,7 +202,17 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         update_learning_rate(self.policy.critic_optimizer, self.critic_lr_schedule(1))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "critic_lr_schedule"]  # _setup_model makes it again
+        # _setup_model makes the schedule again; a compiled update is rebuilt on first use
+        return [*super()._excluded_save_params(), "critic_lr_schedule", "_compiled_update"]
+
+    def _update_function(self) -> UpdateFunction:
+        """:meth:`_update`, or with ``compile_update`` its ``torch.compile``, built on first use (a compiled
+        function is not saved: a loaded model compiles it again)."""
+        if not self.compile_update:
+            return self._update
+        if self._compiled_update is None:
+            self._compiled_update = th.compile(self._update)
+        return self._compiled_update
 
     def train(self, gradient_steps: int, batch_size: int = PAPER_HYPERPARAMS["batch_size"]) -> None:
         """Do ``gradient_steps`` critic updates on batches of ``batch_size`` sequences, the actors' and
@@ -215,10 +236,11 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         guard = UpdateGuard(
             policy, [policy.actor_optimizer, policy.critic_optimizer], self.divergence_threshold
         )
+        update = self._update_function()
         for _ in range(gradient_steps):
             with guard.update(f"Update {self._n_updates}", self._describe_diverged):
                 update_actors = (self._n_updates + 1) % self.policy_delay == 0
-                critic_loss, actor_loss = self._update(buffer.sample(batch_size), update_actors)
+                critic_loss, actor_loss = update(buffer.sample(batch_size), update_actors)
             critic_losses.append(critic_loss)
             if actor_loss is not None:
                 actor_losses.append(actor_loss)

@@ -33,10 +33,10 @@ from torch import nn
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.distributions import ActionCodec, StoredActions, make_codec
-from sb3_rmaddpg.common.networks import GroupNet
+from sb3_rmaddpg.common.networks import RNN_CELLS, GroupNet
 from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
 from sb3_rmaddpg.common.popart import PopArt
-from sb3_rmaddpg.common.type_aliases import LSTMState
+from sb3_rmaddpg.common.type_aliases import RNNState
 from sb3_rmaddpg.rmaddpg.numpy_actors import NumpyActors, as_arrays
 
 
@@ -47,8 +47,10 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     :param action_space: joint action space, laid out like the observation space
     :param lr_schedule: learning rate schedule of both optimisers (the algorithm may set the critics' own)
     :param net_arch: widths of the fully connected ReLU layers before the recurrent layer
-    :param lstm_hidden_size: width of the LSTM, or of the ReLU layer standing in for it in a
+    :param lstm_hidden_size: width of the LSTM (or GRU), or of the ReLU layer standing in for it in a
         non-recurrent network
+    :param rnn_type: the recurrent cell of actors and critics: ``"lstm"`` (the paper's; state ``(h, c)``) or
+        ``"gru"`` (state ``(h,)``)
     :param recurrent_actor: whether actors carry an LSTM state
     :param recurrent_critic: whether critics carry an LSTM state
     :param share_parameters: one actor per group of identical agents and one critic for all
@@ -79,6 +81,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         n_critics: int = 1,
         normalize_returns: bool = False,
         activation_fn: type[nn.Module] = nn.ReLU,
+        rnn_type: str = "lstm",
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
@@ -100,6 +103,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         self.activation_fn = validation.subclass("activation_fn", activation_fn, nn.Module)
         self.n_critics = validation.integer("n_critics", n_critics, minimum=1)
         self.normalize_returns = validation.boolean("normalize_returns", normalize_returns)
+        self.rnn_type = validation.choice("rnn_type", rnn_type, tuple(RNN_CELLS))
+        self.state_parts = RNN_CELLS[rnn_type].state_parts
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -172,6 +177,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             self.lstm_hidden_size,
             recurrent,
             self.activation_fn,
+            self.rnn_type,
         )
 
     def _group_inputs(self) -> list[tuple[th.Tensor, th.Tensor]]:
@@ -215,27 +221,27 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             n_critics=self.n_critics,
             normalize_returns=self.normalize_returns,
             activation_fn=self.activation_fn,
+            rnn_type=self.rnn_type,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
         return data
 
     def actor_logits(
-        self, obs: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[list[th.Tensor], LSTMState]:
+        self, obs: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[list[th.Tensor], RNNState]:
         """Unroll every actor over ``obs`` ``(batch, time, obs_dim)``.
 
         :return: logits per group ``(members, batch, time, logits_dim)`` and the final state.
         """
         actors = self.actors_target if target else self.actors
-        logits, hs, cs = [], [], []
+        logits, finals = [], []
         for actor, (agents, columns) in zip(actors, self._group_inputs()):
             x = obs[..., columns].permute(2, 0, 1, 3)
-            out, (h, c) = actor(x, (state[0][agents], state[1][agents]))
+            out, final = actor(x, tuple(part[agents] for part in state))
             logits.append(out)
-            hs.append(h)
-            cs.append(c)
-        return logits, (th.cat(hs)[self.agent_perm], th.cat(cs)[self.agent_perm])
+            finals.append(final)
+        return logits, tuple(th.cat(parts)[self.agent_perm] for parts in zip(*finals))
 
     def _agent_order(self, per_group: list[th.Tensor]) -> th.Tensor:
         """Group outputs ``(members, *batch, width)`` -> ``(*batch, sum of widths)`` in agent order."""
@@ -254,7 +260,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         ids = self.agent_ids.view(n_agents, 1, 1, -1).expand(-1, *obs.shape[:2], -1)
         return th.cat([obs.expand(n_agents, *obs.shape), actions, ids], dim=-1)
 
-    def _split_state(self, state: LSTMState) -> list[LSTMState]:
+    def _split_state(self, state: RNNState) -> list[RNNState]:
         """Each critic's part of a state laid side by side along the hidden axis."""
         size = self.critic.state_size
         return [tuple(s[..., i * size : (i + 1) * size] for s in state) for i in range(self.n_critics)]
@@ -265,8 +271,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return q if self.return_scale is None else self.return_scale(q)
 
     def all_q_values(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
+        self, obs: th.Tensor, actions: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[th.Tensor, RNNState]:
         """Every critic unrolled as in :meth:`q_values`.
 
         :return: Q-values ``(n_critics, n_agents, batch, time)`` and the critics' final states side by side.
@@ -274,11 +280,11 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         x = self._critic_input(obs, actions)
         runs = [critic(x, part) for critic, part in zip(self.critics(target), self._split_state(state))]
         q = th.stack([self._unnormalised(out) for out, _ in runs])
-        return q, (th.cat([h for _, (h, _) in runs], dim=-1), th.cat([c for _, (_, c) in runs], dim=-1))
+        return q, tuple(th.cat(parts, dim=-1) for parts in zip(*(final for _, final in runs)))
 
     def q_values(
-        self, obs: th.Tensor, actions: th.Tensor, state: LSTMState, target: bool = False
-    ) -> tuple[th.Tensor, LSTMState]:
+        self, obs: th.Tensor, actions: th.Tensor, state: RNNState, target: bool = False
+    ) -> tuple[th.Tensor, RNNState]:
         """Unroll every critic. ``obs``: ``(batch, time, obs_dim)``; ``actions``: ``(batch, time,
         action_dim)`` shared by all critics, or ``(n_agents, batch, time, action_dim)`` one per critic.
 
@@ -289,15 +295,16 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return q[0], state
 
     @th.no_grad()
-    def critic_history(self, obs: th.Tensor, actions: th.Tensor, state: LSTMState) -> LSTMState:
+    def critic_history(self, obs: th.Tensor, actions: th.Tensor, state: RNNState) -> RNNState:
         """The first online critic's state before every step of a replayed history, without gradient: what
         :meth:`q_step` starts from. Inputs as in :meth:`q_values`.
 
-        :return: ``(h, c)``, each ``(n_agents, batch, time, hidden)`` (zero-width without recurrence).
+        :return: the state's parts (``(h, c)`` or ``(h,)``), each ``(n_agents, batch, time, hidden)``
+            (zero-width without recurrence).
         """
         if not self.critic_state_size:
             empty = obs.new_zeros(self.joint.n_agents, *obs.shape[:2], 0)
-            return empty, empty
+            return (empty,) * len(self.state_parts)
         own = self._split_state(state)[0]
         _, after = self.critic.unroll(self._critic_input(obs, actions), own)
         return tuple(th.cat([s0.unsqueeze(2), s[:, :, :-1]], dim=2) for s0, s in zip(own, after))
@@ -308,7 +315,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         actions: th.Tensor,
         next_obs: th.Tensor,
         next_actions: th.Tensor,
-        state: LSTMState,
+        state: RNNState,
     ) -> th.Tensor:
         """The target critics' value of step ``t``'s ``(next_obs, next_actions)`` one LSTM step from the
         state after the replayed step ``t`` of ``(obs, actions)`` (unrolled from ``state``), for every ``t``
@@ -324,7 +331,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         ]
         return values[0] if len(values) == 1 else th.stack(values).min(dim=0).values
 
-    def q_step(self, obs: th.Tensor, actions: th.Tensor, states: LSTMState) -> th.Tensor:
+    def q_step(self, obs: th.Tensor, actions: th.Tensor, states: RNNState) -> th.Tensor:
         """The first online critic's value of step ``t``'s ``(obs, actions)`` one LSTM step from
         ``states[..., t, :]`` (:meth:`critic_history`'s).
 
@@ -337,7 +344,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         x = self._critic_input(obs, actions)
         n_agents, batch, steps, _ = x.shape
         rows = (n_agents, batch * steps, -1)
-        q = self.critic.step(x.reshape(rows), (states[0].reshape(rows), states[1].reshape(rows)))
+        q = self.critic.step(x.reshape(rows), tuple(part.reshape(rows) for part in states))
         return self._unnormalised(q.view(n_agents, batch, steps, 1))
 
     def return_std(self) -> th.Tensor | None:
@@ -362,8 +369,8 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
 
     @th.no_grad()
     def act(
-        self, obs: th.Tensor, state: LSTMState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        self, obs: th.Tensor, state: RNNState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """One step for ``obs`` ``(n_envs, obs_dim)``.
 
         On CPU it runs in NumPy (:mod:`~sb3_rmaddpg.rmaddpg.numpy_actors`: the same arithmetic at a
@@ -398,10 +405,10 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return self._numpy_twin
 
     def _act_numpy(
-        self, obs: np.ndarray, state: LSTMState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, LSTMState]:
+        self, obs: np.ndarray, state: RNNState, deterministic: bool
+    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """:meth:`act` through :class:`NumpyActors`."""
-        logits, (h, c) = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
+        logits, next_state = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
         parts = [codec.act_numpy(lg, deterministic) for codec, lg in zip(self.codecs, logits)]
         # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
         flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for _, e in parts], axis=1)
@@ -409,7 +416,7 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
         return (
             self._env_actions([action for action, _ in parts]),
             encoding,
-            (th.from_numpy(h), th.from_numpy(c)),
+            tuple(th.from_numpy(part) for part in next_state),
         )
 
 

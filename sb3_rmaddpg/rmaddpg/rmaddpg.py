@@ -41,6 +41,7 @@ class RecurrentMADDPG(RecurrentMATD3):
     :param divergence_threshold: an update that makes any weight non-finite or larger than this in
         absolute value is undone and stops training (see
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
+    :param compile_update: run each update through ``torch.compile`` (see :class:`RecurrentMATD3`)
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     """
@@ -65,6 +66,7 @@ class RecurrentMADDPG(RecurrentMATD3):
         hidden_state: HiddenStateMode = "stored",
         burn_in: int = 0,
         divergence_threshold: float = DIVERGENCE_THRESHOLD,
+        compile_update: bool = False,
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
@@ -94,6 +96,7 @@ class RecurrentMADDPG(RecurrentMATD3):
             hidden_state=hidden_state,
             burn_in=burn_in,
             divergence_threshold=divergence_threshold,
+            compile_update=compile_update,
             n_envs=n_envs,
             vec_env_cls=vec_env_cls,
             env_kwargs=env_kwargs,
