@@ -44,7 +44,7 @@ def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray
     remember = float(references["remembering team"].mean())
     maddpg = rows.get("maddpg")
     lines = [
-        f"### {TASKS[task].label} (`{task}`, {TASKS[task].steps:,} steps)",
+        f"## {TASKS[task].label} (`{task}`, {TASKS[task].steps:,} steps)",
         "",
         "| learner | greedy return | seeds | vs MADDPG (seeds) | gap to remembering team closed | train s |",
         "|---|---|---|---|---|---|",
