@@ -17,7 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 
@@ -117,8 +117,6 @@ def shared_policy_vec_env(
 ) -> VecEnv:
     """:class:`SharedPolicyVecEnv`, seeded (copy k seeded ``seed + k``) and monitored as
     ``make_vec_env`` does, ready for ``RecurrentPPO("MlpLstmPolicy", env, seed=...)``."""
-    from stable_baselines3.common.vec_env import VecMonitor
-
     env = SharedPolicyVecEnv(make_env, n_copies)
     if seed is not None:
         env.seed(seed)

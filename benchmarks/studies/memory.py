@@ -249,16 +249,12 @@ def reference_returns(task_name: str, root: Path) -> dict[str, np.ndarray]:
     if path.is_file():
         return dict(np.load(path))
     task = TASKS[task_name]
-    make_env = partial(_plain_env, task)
+    make_env = task.vec_env
     out = {name: paired_returns(team, make_env, EVAL_EPISODES) for name, team in task.references().items()}
     out["random team"] = paired_returns(RandomTeam(make_env(1, 0).action_space, 0), make_env, EVAL_EPISODES)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **{name: values.astype(np.float32) for name, values in out.items()})
     return out
-
-
-def _plain_env(task: Task, n_envs: int, seed: int) -> VecEnv:
-    return task.vec_env(n_envs, seed)
 
 
 def runs_of(tasks: list[str], learners: list[str], seeds: int) -> list[Run]:
