@@ -1,7 +1,7 @@
 """kill -9 during checkpoint saves: every kill leaves a loadable model + replay buffer pair (the newest or
 the one before it), and the next save removes the killed writer's temporary file.
 
-A child process (forked, so it needs no imports) saves checkpoints of a model with a 7 MB buffer in a loop
+A child process (forked, so it needs no imports) saves one checkpoint of a model with a 7 MB buffer
 and announces each save on a pipe; the parent kills it a seeded random delay after the announcement of the
 save it aims at, within that save's measured duration, then resumes from :func:`latest_checkpoint`.
 """
@@ -61,7 +61,7 @@ def save_durations(model: RecurrentMADDPG, folder: Path) -> dict[str, float]:
 
 
 def save_loop(model: RecurrentMADDPG, folder: Path, callback_class: type, fd: int) -> None:
-    """The child: a checkpoint every STEPS steps, each save announced as ``"<kind> <steps>\\n"``."""
+    """The child: one checkpoint at STEPS steps, each save announced as ``"<kind> <steps>\\n"``."""
     callback = callback_class(1, str(folder), save_replay_buffer=True)
     callback.init_callback(model)
     cls = type(model)  # patched in this child only: the model's own attributes are what it saves
@@ -72,9 +72,9 @@ def save_loop(model: RecurrentMADDPG, folder: Path, callback_class: type, fd: in
             save(self, path)
 
         setattr(cls, save.__name__, announced)
-    for _ in range(3):
-        model.num_timesteps += STEPS
-        callback.on_step()
+    model.num_timesteps += STEPS
+    callback.on_step()
+    time.sleep(600)  # killed here at the latest: a later checkpoint would hide where the kill landed
 
 
 def wait_for(fd: int, line: str, timeout: float = 60.0) -> None:
