@@ -6,6 +6,7 @@ hour-long runs checkpoint within a run (:mod:`benchmarks.paper.training`).
 """
 
 import json
+import subprocess
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -42,9 +43,21 @@ def read_result(run: Run, root: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+def code_version() -> str | None:
+    """The checkout's commit (``-dirty`` with uncommitted changes), so that a result names the code behind
+    it; ``None`` outside a git checkout."""
+    try:
+        described = subprocess.run(
+            ["git", "describe", "--always", "--dirty"], capture_output=True, text=True, check=True
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return described.stdout.strip()
+
+
 def _train_one(train: Callable[[Run, Path], dict[str, Any]], run: Run, root: Path) -> dict[str, Any]:
     start = time.perf_counter()
-    result = {"run": asdict(run), **train(run, run.directory(root))}
+    result = {"run": asdict(run), "code": code_version(), **train(run, run.directory(root))}
     result["wall_clock_s"] = time.perf_counter() - start
     write_json(run.directory(root) / "result.json", result)
     return result
