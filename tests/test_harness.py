@@ -89,3 +89,20 @@ def test_the_memory_study_trains_evaluates_and_reports(tmp_path, monkeypatch):
     page = (tmp_path / "memory" / "results.md").read_text()
     assert "| R-MADDPG |" in page and "*remembering team*" in page
     assert (tmp_path / "memory" / "first-step.png").stat().st_size > 0
+
+
+def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
+    from benchmarks.studies.memory_report import memory_verdict
+
+    def row(*returns):
+        return {"returns": np.array(returns, dtype=float)}
+
+    rows = {
+        "maddpg": row(-170, -171, -169),
+        "maddpg-fs4": row(-160, -161, -159),
+        "actor": row(-100, -101, -99),  # beats both by far, closes 64% of the gap
+        "critic": row(-158, -159, -157),  # beats both, closes 11%
+        "rmaddpg": row(-100, -160, -40),  # closes 55% on average, too noisy to beat either by 2 SE
+    }
+    assert memory_verdict(rows, remember=-60.0)["passed"] == ["actor"]
+    assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []

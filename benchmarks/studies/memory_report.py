@@ -32,6 +32,7 @@ def task_rows(task: str, root: Path, seeds: int) -> dict[str, Any]:
                 "returns": np.array([result["greedy_return"] for result in results]),
                 "curves": [result["curve"] for result in results],
                 "train_s": float(np.median([result["train_s"] for result in results])),
+                "commits": [result.get("code") for result in results],
             }
     return rows
 
@@ -68,7 +69,39 @@ def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray
         summary["references"][name] = float(returns.mean())
         error = returns.std(ddof=1) / np.sqrt(len(returns))
         lines.append(f"| *{name}* | {_fmt(float(returns.mean()), float(error))} (episodes) | | | | |")
+    summary["verdict"] = memory_verdict(rows, remember)
+    commits = sorted({commit for row in rows.values() for commit in row["commits"] if commit})
+    unrecorded = sum(commit is None for row in rows.values() for commit in row["commits"])
+    provenance = f"Trained on commit(s) {', '.join(commits) or '-'}"
+    if unrecorded:
+        provenance += f"; {unrecorded} run(s) from before results recorded their commit"
+    lines += ["", *summary["verdict"]["lines"], "", provenance + "."]
     return [*lines, ""], summary
+
+
+def memory_verdict(rows: dict[str, Any], remember: float) -> dict[str, Any]:
+    """Whether memory pays: which learners with memory beat both memoryless learners (MADDPG, and MADDPG on
+    stacked frames) by more than two standard errors over seeds and close at least half of MADDPG's gap to
+    the remembering team."""
+    memoryless = [name for name in ("maddpg", "maddpg-fs4") if name in rows]
+    passed, lines = [], []
+    if "maddpg" not in rows:
+        return {"passed": passed, "lines": lines}
+    gap = remember - rows["maddpg"]["returns"].mean()
+    for name, row in rows.items():
+        if name in memoryless or len(row["returns"]) < 2:
+            continue
+        margins = [versus(row["returns"], rows[other]["returns"]) for other in memoryless]
+        beats = all(diff > 2 * error for diff, error in margins)
+        closes = (row["returns"].mean() - rows["maddpg"]["returns"].mean()) / gap >= 0.5
+        if beats and closes:
+            passed.append(name)
+    labels = ", ".join(LEARNERS[name].label for name in passed) or "none"
+    lines.append(
+        f"Beat MADDPG and MADDPG on stacked frames by more than 2 standard errors and closed at least half "
+        f"of the gap to the remembering team: **{labels}**."
+    )
+    return {"passed": passed, "lines": lines}
 
 
 def plot_curves(task: str, rows: dict[str, Any], references: dict[str, np.ndarray], path: Path) -> None:
