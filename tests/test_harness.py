@@ -102,7 +102,7 @@ def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
         "maddpg-fs4": row(-160, -161, -159),
         "actor": row(-100, -101, -99),  # beats both by far, closes 64% of the gap
         "critic": row(-158, -159, -157),  # beats both, closes 11%
-        "rmaddpg": row(-100, -160, -40),  # closes 55% on average, too noisy to beat either by 2 SE
+        "rmaddpg": row(-100, -160, -40),  # closes 64% on average, but beats stacked frames by 60 ± 35 only
     }
     assert memory_verdict(rows, remember=-60.0)["passed"] == ["actor"]
     assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []
