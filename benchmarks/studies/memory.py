@@ -2,7 +2,10 @@
 
 ``python -m benchmarks.studies.memory run --experiments a b --seeds 4 --jobs 2`` trains the unfinished runs;
 ``python -m benchmarks.studies.memory report`` evaluates the reference teams and writes the tables
-(``results.md``, ``summary.json``) and figures from the finished runs, under ``benchmarks/results/memory/``.
+(``results.md``, ``summary.json``) and figures from the finished runs, under ``benchmarks/results/memory/``;
+``python -m benchmarks.studies.memory diagnose`` explains RecurrentPPO's scores from its saved models
+(greedy against sampled return, policy entropy against uniform; models are not committed, so it runs where
+they were trained).
 
 Experiments (the paper's reward, under which walking straight to a known goal is optimal, so the value of
 memory is large and clean):
@@ -30,15 +33,18 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from benchmarks.harness.evaluation import paired_returns
-from benchmarks.harness.runner import Run, sweep
+from benchmarks.harness.runner import Run, sweep, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
+from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
 from sb3_rmaddpg.envs.scripted import GoalSeekers, RandomTeam
 from sb3_rmaddpg.envs.speaker_listener import SpeakerListenerTeam, memory_speaker_listener
+from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
 STUDY = "memory"
 ROOT = Path("benchmarks/results")
@@ -198,14 +204,19 @@ def evaluator(task: Task, learner: Learner, model: Any) -> tuple[Any, Any]:
     return SharedPolicyTeam(model), lambda n, seed: task.vec_env(n, seed)
 
 
-def evaluate(task: Task, learner: Learner, model: Any, episodes: int) -> np.ndarray:
+def evaluate(
+    task: Task, learner: Learner, model: Any, episodes: int, deterministic: bool = True
+) -> np.ndarray:
+    """The team's returns on the first ``episodes`` paired episodes (greedy unless ``deterministic`` is
+    false)."""
     policy, make_env = evaluator(task, learner, model)
     if learner.shared_ppo and task.pettingzoo:
         from sb3_rmaddpg.baselines import team_returns
-        from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
-        return team_returns(policy, make_env(episodes, EVAL_SEED_OFFSET).venv)
-    return paired_returns(policy, make_env, episodes)
+        return team_returns(policy, make_env(episodes, EVAL_SEED_OFFSET).venv, deterministic)
+    if deterministic:
+        return paired_returns(policy, make_env, episodes)
+    return evaluate_metrics(policy, make_env(episodes, EVAL_SEED_OFFSET), episodes, False)["reward"]
 
 
 def train(run: Run, directory: Path) -> dict[str, Any]:
@@ -243,6 +254,50 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
     }
 
 
+def ppo_diagnosis(task_name: str, seed: int, root: Path, episodes: int = 200) -> dict[str, float]:
+    """Why a RecurrentPPO run scores as it does: its greedy and sampled returns on the first ``episodes``
+    paired episodes, and the mean entropy of its action distribution along sampled play, against the
+    entropy of the uniform distribution (a policy that has not learnt stays near it, and its greedy
+    actions then commit to whichever move happens to be likeliest)."""
+    from sb3_contrib import RecurrentPPO
+
+    from sb3_rmaddpg.baselines import shared_policy_vec_env
+
+    task, learner = TASKS[task_name], LEARNERS["rppo"]
+    model = RecurrentPPO.load(Run(STUDY, task_name, "rppo", seed).directory(root) / "model.zip", device="cpu")
+    out = {
+        f"{mode}_return": float(evaluate(task, learner, model, episodes, mode == "greedy").mean())
+        for mode in ("greedy", "sampled")
+    }
+    env = shared_policy_vec_env(task.parallel_env, episodes, seed=EVAL_SEED_OFFSET)
+    lstm = model.policy.lstm_actor
+    zeros = th.zeros(lstm.num_layers, env.num_envs, lstm.hidden_size)
+    obs, state, starts, entropies = env.reset(), (zeros, zeros), th.ones(env.num_envs), []
+    running = np.ones(env.num_envs, dtype=bool)
+    while running.any():
+        with th.no_grad():
+            distribution, state = model.policy.get_distribution(th.as_tensor(obs), state, starts)
+        entropies.append(distribution.entropy().mean().item())
+        obs, _, dones, _ = env.step(distribution.get_actions().numpy())
+        running &= ~dones
+        starts = th.as_tensor(dones, dtype=th.float32)
+    space = env.action_space
+    uniform = float(np.log(np.prod(space.nvec) if isinstance(space, spaces.MultiDiscrete) else space.n))
+    return {**out, "entropy": float(np.mean(entropies)), "uniform_entropy": uniform}
+
+
+def diagnose(tasks: list[str], seeds: int, root: Path) -> None:
+    """:func:`ppo_diagnosis` of every finished RecurrentPPO run whose model is here, into
+    ``ppo_diagnosis.json`` (read by the report)."""
+    out = {}
+    for task in tasks:
+        for seed in range(seeds):
+            if (Run(STUDY, task, "rppo", seed).directory(root) / "model.zip").is_file():
+                out[f"{task}/seed{seed}"] = diagnosis = ppo_diagnosis(task, seed, root)
+                print(task, seed, {key: round(value, 3) for key, value in diagnosis.items()}, flush=True)
+    write_json(root / STUDY / "ppo_diagnosis.json", out)
+
+
 def reference_returns(task_name: str, root: Path) -> dict[str, np.ndarray]:
     """The scripted and random teams' paired returns on ``task_name``, cached as ``references.npz``."""
     path = root / STUDY / "references" / f"{task_name}.npz"
@@ -268,7 +323,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.studies.memory", description=__doc__.split("\n")[0]
     )
-    parser.add_argument("command", choices=["run", "report"])
+    parser.add_argument("command", choices=["run", "report", "diagnose"])
     parser.add_argument("--experiments", nargs="+", choices=list(EXPERIMENTS), default=list(EXPERIMENTS))
     parser.add_argument(
         "--tasks", nargs="+", choices=list(TASKS), help="train only these tasks (default: the experiments')"
@@ -278,9 +333,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--out", type=Path, default=ROOT)
     args = parser.parse_args(argv)
+    tasks = args.tasks or [task for name in args.experiments for task in EXPERIMENTS[name]]
     if args.command == "run":
-        tasks = args.tasks or [task for name in args.experiments for task in EXPERIMENTS[name]]
         sweep(runs_of(tasks, args.learners, args.seeds), train, args.out, args.jobs)
+    if args.command == "diagnose":
+        diagnose(tasks, args.seeds, args.out)
+        return
     from benchmarks.studies.memory_report import report
 
     report(args.out, args.experiments, args.seeds)

@@ -5,6 +5,7 @@ seeds ± the standard error over seeds; "vs MADDPG" is the difference of seed me
 "gap closed" is the share of MADDPG's gap to the remembering team that a learner closes.
 """
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +42,9 @@ def _fmt(mean: float, error: float) -> str:
     return f"{mean:.1f} ± {error:.1f}"
 
 
-def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray]) -> tuple[list[str], dict]:
+def task_table(
+    task: str, rows: dict[str, Any], references: dict[str, np.ndarray], root: Path
+) -> tuple[list[str], dict]:
     remember = float(references["remembering team"].mean())
     maddpg = rows.get("maddpg")
     lines = [
@@ -70,6 +73,7 @@ def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray
         error = returns.std(ddof=1) / np.sqrt(len(returns))
         lines.append(f"| *{name}* | {_fmt(float(returns.mean()), float(error))} (episodes) | | | | |")
     summary["verdict"] = memory_verdict(rows, remember)
+    lines += ppo_lines(task, root)
     commits = sorted({commit for row in rows.values() for commit in row["commits"] if commit})
     unrecorded = sum(commit is None for row in rows.values() for commit in row["commits"])
     provenance = f"Trained on commit(s) {', '.join(commits) or '-'}"
@@ -77,6 +81,21 @@ def task_table(task: str, rows: dict[str, Any], references: dict[str, np.ndarray
         provenance += f"; {unrecorded} run(s) from before results recorded their commit"
     lines += ["", *summary["verdict"]["lines"], "", provenance + "."]
     return [*lines, ""], summary
+
+
+def ppo_lines(task: str, root: Path) -> list[str]:
+    """RecurrentPPO's diagnosis (``python -m benchmarks.studies.memory diagnose``), where it was run."""
+    path = root / STUDY / "ppo_diagnosis.json"
+    runs = json.loads(path.read_text()) if path.is_file() else {}
+    runs = {key.split("/")[1]: value for key, value in runs.items() if key.split("/")[0] == task}
+    if not runs:
+        return []
+    parts = [
+        f"{seed}: greedy {run['greedy_return']:.1f}, sampled {run['sampled_return']:.1f}, entropy "
+        f"{run['entropy'] / run['uniform_entropy']:.1%} of the uniform policy's"
+        for seed, run in sorted(runs.items())
+    ]
+    return ["", f"RecurrentPPO on 200 of the episodes ({'; '.join(parts)})."]
 
 
 def memory_verdict(rows: dict[str, Any], remember: float) -> dict[str, Any]:
@@ -171,7 +190,7 @@ def report(root: Path, experiments: list[str], seeds: int) -> None:
         for task in EXPERIMENTS[name]:
             rows = task_rows(task, root, seeds)
             references = reference_returns(task, root)
-            table, summaries[task] = task_table(task, rows, references)
+            table, summaries[task] = task_table(task, rows, references, root)
             lines += [*table, f"![{task}]({task}.png)", ""]
             plot_curves(task, rows, references, out / f"{task}.png")
     if "b" in experiments:
