@@ -2,7 +2,7 @@
 What the buffer should store of a discrete action: ``stored_actions="one_hot"`` (the action executed) or
 ``"soft"`` (the Gumbel-softmax sample whose argmax was executed, as the authors' code).
 
-1. **mpe2 simple_spread_v4** (``train_speed.SPREAD_ENV``: 3 agents, 25 steps), R-MADDPG (``LstmPolicy``,
+1. **mpe2 simple_spread_v4** (``agilerl_maddpg.SPREAD_ENV``: 3 agents, 25 steps), R-MADDPG (``LstmPolicy``,
    whole episodes, the paper's lr 0.01 / tau 0.01 / gamma 0.95, batches of 64 episodes, one update per
    100 env steps), both encodings on the same seeds: the mean agent return of the last 100 training
    episodes and a deterministic evaluation on fixed seeds.
@@ -22,7 +22,7 @@ import numpy as np
 import torch as th
 from mpe2 import simple_spread_v4
 
-from benchmarks.train_speed import SPREAD_ENV
+from benchmarks.speed.agilerl_maddpg import SPREAD_ENV
 from sb3_rmaddpg import RecurrentMADDPG
 
 RESULTS = Path(__file__).parent / "results"

@@ -1,3 +1,6 @@
-"""Speed checks of the recurrent update: ``python -m benchmarks.speed rnn`` (GRU against LSTM, compiled
-against eager, against main, on CPU) and ``python -m benchmarks.speed gpu`` (CUDA against CPU, a short CUDA
-training, save on GPU / load on CPU); each writes JSON (and ``rnn`` a PNG) to ``benchmarks/results``."""
+"""The speed suite: ``python -m benchmarks.speed {env,update,train,threads,spread,rnn,gpu}``, each command a
+module of settings over one harness (:mod:`benchmarks.speed.harness`) that writes
+``benchmarks/results/speed/<command>.json`` (and ``.png``).
+
+Nothing is imported here: :mod:`benchmarks.speed.agilerl_maddpg` runs in AgileRL's own interpreter, where this
+package's dependencies are not installed."""

@@ -1,17 +1,18 @@
-"""``python -m benchmarks.speed {rnn,gpu} [options]``: see :mod:`benchmarks.speed.rnn` and
-:mod:`benchmarks.speed.gpu`."""
+"""``python -m benchmarks.speed COMMAND [--quick] [--set KEY=VALUE ...] [--peer REF ...] [--output PATH]``:
+one of :data:`COMMANDS` over :mod:`benchmarks.speed.harness` (``-h`` after a command for its settings)."""
 
+import importlib
 import sys
 
-from benchmarks.speed import gpu, rnn
-
-COMMANDS = {"rnn": rnn.main, "gpu": gpu.main}
+COMMANDS = ("env", "update", "train", "threads", "spread", "rnn", "gpu")
 
 
 def main(argv: list[str]) -> None:
     if not argv or argv[0] not in COMMANDS:
         sys.exit(f"usage: python -m benchmarks.speed {{{','.join(COMMANDS)}}} [options] (-h for a command's)")
-    COMMANDS[argv[0]](argv[1:])
+    from benchmarks.speed import harness
+
+    harness.main(argv[0], importlib.import_module(f"benchmarks.speed.{argv[0]}"), argv[1:])
 
 
 if __name__ == "__main__":

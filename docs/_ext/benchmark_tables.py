@@ -1,10 +1,10 @@
 """Tables of the speed benchmarks and of the demo's recorded run, read from their JSON files at build time
 so the page never drifts from the committed results.
 
-    .. env-speed-table:: ../../benchmarks/results/env_speed.json
-    .. train-speed-table:: ../../benchmarks/results/train_speed.json
-    .. threads-table:: ../../benchmarks/results/threads.json
-    .. update-speed-table:: ../../benchmarks/results/update_speed.json
+    .. env-speed-table:: ../../benchmarks/results/speed/env.json
+    .. train-speed-table:: ../../benchmarks/results/speed/train.json
+    .. threads-table:: ../../benchmarks/results/speed/threads.json
+    .. update-speed-table:: ../../benchmarks/results/speed/update.json
     .. demo-summary-table:: ../_static/demo_summary.json
 
 A path is relative to the page; the page is rebuilt when the file changes.
@@ -42,7 +42,7 @@ def machine_line(machine: dict[str, Any]) -> str:
 
 
 def env_speed_text(data: dict[str, Any]) -> str:
-    """``benchmarks/env_speed.py``: agent-steps per second of every view and batch size."""
+    """``python -m benchmarks.speed env``: agent-steps per second of every view and batch size."""
     rows = [
         [
             f"``{result['view']}``",
@@ -52,14 +52,14 @@ def env_speed_text(data: dict[str, Any]) -> str:
         ]
         for result in data["results"]
     ]
-    target = data["target"]
+    target = data["settings"]["target"]
     reached = ", ".join(f"``{view}`` {'yes' if ok else 'no'}" for view, ok in data["target_reached"].items())
     return "\n\n".join(
         [
             machine_line(data["machine"]),
             list_table(["view", "envs", "agent-steps/s (median)", "best repeat"], rows),
             f"Target: {target['agent_steps_per_s']:,.0f} agent-steps/s for ``{target['view']}`` at "
-            f"{target['n_envs']} envs with {data['n_agents']} agents; reached: {reached}.",
+            f"{target['n_envs']} envs with {data['settings']['n_agents']} agents; reached: {reached}.",
         ]
     )
 
@@ -92,14 +92,15 @@ def _spread_rows(spread: dict[str, Any]) -> list[list[str]]:
 
 
 def train_speed_text(data: dict[str, Any]) -> str:
-    """``benchmarks/train_speed.py``: env steps per second of training, where the time goes, and returns."""
+    """``python -m benchmarks.speed train``: env steps per second of training, where the time goes, and
+    returns."""
     blocks = [machine_line(data["machine"])]
     if "raw_env/1/random" in data.get("simple_spread", {}).get("summary", {}):  # (older runs: no such table)
-        spread = data["simple_spread"]
+        spread, load = data["simple_spread"], data["measured"]["simple_spread"]["load_average_1min"]
         blocks += [
             "mpe2 ``simple_spread_v4`` (3 agents, 64-64 nets, batch 1024 transitions, one update per 100 "
             f"env steps), medians of {spread['rounds']} alternating rounds (load average "
-            f"{spread['load_average_1min'][0]:.1f} to {spread['load_average_1min'][1]:.1f}); ratios are "
+            f"{load[0]:.1f} to {load[1]:.1f}); ratios are "
             f"medians of per-round ratios; AgileRL {spread.get('agilerl_version') or spread['agilerl']}. The "
             "ceiling is a loop that costs only the raw env's step and our update (our windows with updates "
             "less those acting only): the most any cut of our own loop could reach, as a fraction of the raw "
@@ -181,7 +182,7 @@ def train_speed_text(data: dict[str, Any]) -> str:
 
 
 def threads_text(data: dict[str, Any]) -> str:
-    """``benchmarks/threads.py``: training speed per torch thread count, quiet and under load."""
+    """``python -m benchmarks.speed threads``: training speed per torch thread count, quiet and under load."""
     blocks = [machine_line(data["machine"])]
     for condition, result in data["conditions"].items():
         rows = [
@@ -203,7 +204,7 @@ def threads_text(data: dict[str, Any]) -> str:
 
 
 def update_speed_text(data: dict[str, Any]) -> str:
-    """``benchmarks/update_speed.py``: ms per R-MADDPG update, this tree against previous commits."""
+    """``python -m benchmarks.speed update``: ms per R-MADDPG update, this tree against ``--peer`` commits."""
     blocks = [machine_line(data["machine"])]
     for result in data["results"]:
         names = list(result["runs"])

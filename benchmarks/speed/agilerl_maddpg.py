@@ -1,15 +1,18 @@
 """
 AgileRL's MADDPG on mpe2 ``simple_spread_v4``, stepped as the inner loop of their own trainer
-(``agilerl.training.train_multi_agent_off_policy``), for :mod:`benchmarks.train_speed`.
+(``agilerl.training.train_multi_agent_off_policy``): the peer of ``python -m benchmarks.speed train`` and
+``spread``.
 
 It runs in AgileRL's own virtual environment, never in this package's (AgileRL pins versions of its own):
-``train_speed`` starts ``AGILERL_PYTHON -m benchmarks.agilerl_maddpg ...`` from the repository root and reads
-one JSON line from its output. So this module imports only AgileRL, mpe2, NumPy and torch; it also holds the
-settings and the evaluation both sides share, so that ``train_speed`` imports them from here.
+:func:`benchmarks.speed.workloads.run_agilerl` starts ``AGILERL_PYTHON -m benchmarks.speed.agilerl_maddpg
+...`` from the repository root and reads one JSON line from its output. So this module imports only AgileRL,
+mpe2, NumPy and torch (the paper's rates come as arguments); it also holds the settings and the evaluation
+both sides share.
 
-``python -m benchmarks.agilerl_maddpg --steps 5000 --warmup 2000 --seed 0`` times ``--steps`` env steps after
-``--warmup`` (with one update per 100 env steps once 1024 transitions are stored; ``--acting-only`` never
-updates) and prints ``{"steps_per_s": ..., "train_return": ..., "eval_return": ...}``.
+``... -m benchmarks.speed.agilerl_maddpg --steps 5000 --warmup 2000 --seed 0 --learning-rate 0.01 --gamma 0.95
+--tau 0.01`` times ``--steps`` env steps after ``--warmup`` (with one update per 100 env steps once 1024
+transitions are stored; ``--acting-only`` never updates) and prints ``{"steps_per_s": ..., "train_return":
+..., "eval_return": ...}``.
 """
 
 import argparse
@@ -34,10 +37,9 @@ SPREAD_ENV = {
     "dynamic_rescaling": True,
     "terminate_on_success": False,
 }
-#: Issue 12's settings: batch 1024 transitions, buffer 1e6, updates from 1024 stored steps, one update per
-#: 100 env steps, the MADDPG paper's learning rate, discount and soft-update rate.
-SPREAD_BATCH, SPREAD_BUFFER, SPREAD_STARTS, RETURN_WINDOW = 1024, 1_000_000, 1024, 100
-TRAIN_FREQ, LEARNING_RATE, GAMMA, TAU = 100, 0.01, 0.95, 0.01
+#: The comparison's settings: batch 1024 transitions, buffer 1e6, updates from 1024 stored steps, one update
+#: per 100 env steps, returns over the last 100 episodes.
+SPREAD_BATCH, SPREAD_BUFFER, SPREAD_STARTS, RETURN_WINDOW, TRAIN_FREQ = 1024, 1_000_000, 1024, 100, 100
 EVAL_SEED = 10_000
 
 Actor = Callable[[dict[str, np.ndarray]], dict[str, Any]]
@@ -74,10 +76,15 @@ def make_vec_env(n_envs: int) -> Any:
 
 
 def train(
-    steps: int, seed: int, n_envs: int = 1, warmup: int = 0, acting_only: bool = False
+    steps: int,
+    seed: int,
+    rates: dict[str, float],
+    n_envs: int = 1,
+    warmup: int = 0,
+    acting_only: bool = False,
 ) -> tuple[dict[str, Any], Actor]:
-    """``warmup`` then ``steps`` env steps (``n_envs`` per vector step) of their trainer's inner loop; the
-    timed part is the second."""
+    """``warmup`` then ``steps`` env steps (``n_envs`` per vector step) of their trainer's inner loop, with
+    ``rates`` (``learning_rate``, ``gamma``, ``tau``); the timed part is the second."""
     from agilerl.algorithms import MADDPG
     from agilerl.components.data import MultiAgentTransition, transition_to_tensordict
     from agilerl.components.replay_buffer import ReplayBuffer
@@ -95,11 +102,11 @@ def train(
         agent_ids=agent_ids,
         net_config={"encoder_config": layer, "head_config": layer, "latent_dim": 64},
         batch_size=SPREAD_BATCH,
-        lr_actor=LEARNING_RATE,
-        lr_critic=LEARNING_RATE,
+        lr_actor=rates["learning_rate"],
+        lr_critic=rates["learning_rate"],
         learn_step=TRAIN_FREQ,
-        gamma=GAMMA,
-        tau=TAU,
+        gamma=rates["gamma"],
+        tau=rates["tau"],
         vect_noise_dim=n_envs,
         device="cpu",
     )
@@ -161,9 +168,12 @@ def main() -> None:
     parser.add_argument("--acting-only", action="store_true", help="never update")
     parser.add_argument("--eval-episodes", type=int, default=0, help="evaluation episodes after training")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    for rate in ("--learning-rate", "--gamma", "--tau"):
+        parser.add_argument(rate, type=float, required=True, help="as RecurrentMADDPG's (the paper's)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    record, act = train(args.steps, args.seed, args.n_envs, args.warmup, args.acting_only)
+    rates = {"learning_rate": args.learning_rate, "gamma": args.gamma, "tau": args.tau}
+    record, act = train(args.steps, args.seed, rates, args.n_envs, args.warmup, args.acting_only)
     if args.eval_episodes:
         record["eval_return"] = evaluate(act, args.eval_episodes)
     record |= {"agilerl_version": version("agilerl"), "mpe2_version": version("mpe2")}
