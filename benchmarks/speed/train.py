@@ -13,7 +13,8 @@
   AgileRL runs in its own venv (``AGILERL_PYTHON``, :mod:`benchmarks.speed.agilerl_maddpg`) with as many
   torch threads as ours, or its rows say ``skipped: AgileRL not installed``. Ours at 8 envs runs with SB3's
   ``SubprocVecEnv`` and with the in-process default; the faster one is compared.
-* ``returns``: the returns after training of ``python -m benchmarks.speed spread``, collected.
+* ``returns``: the returns after training of ``python -m benchmarks.speed spread``, collected from
+  ``benchmarks/results/speed/spread``.
 
 ``--set parts=[...]`` runs some of them; the others keep their entries from the previous report.
 """
@@ -179,6 +180,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
     spread = report.get("simple_spread")
     for n_envs in map(str, spread["steps"] if spread else []):
         summary = spread["summary"]
+        threads = next(iter(spread["runs"].values()))[0]["torch_threads"]  # as the part ran, not the last run
         ours = {m: summary[f"{n_envs}/{m}"]["ours"] for m in MODES}
         keys = {
             "raw env": [f"raw_env/{n_envs}/random"] * len(MODES),
@@ -193,7 +195,7 @@ def plot(report: dict[str, Any], path: Path) -> None:
         entries = [summary[f"{n_envs}/{m}"] for m in MODES]
         panels.append(
             Panel(
-                f"simple_spread_v4, {n_envs} env(s), {report['settings']['torch_threads']} torch thread(s)",
+                f"simple_spread_v4, {n_envs} env(s), {threads} torch thread(s)",
                 "env steps / s (median)",
                 ["acting only", "with updates"],
                 series,

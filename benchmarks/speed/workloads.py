@@ -335,12 +335,12 @@ def summarise_spread(runs: Runs, n_envs_list: list[int], modes: tuple[str, ...],
                 entry["over_agilerl"] = ratio(runs, ours, theirs, "steps_per_s")
                 entry["agilerl_fraction_of_raw_env"] = ratio(runs, theirs, raw, "steps_per_s")
             if mode == "updates" and "acting" in modes:
-                rate = {
-                    key: [r["steps_per_s"] for r in runs[key]] for key in (ours, raw, theirs) if key in runs
-                }
-                acting = [r["steps_per_s"] for r in runs[f"{best}/{n_envs}/acting"]]
-                update_s = [1 / u - 1 / a for u, a in zip(rate[ours], acting)]
-                ceiling = {"ceiling": [{"steps_per_s": 1 / (1 / w + u)} for w, u in zip(rate[raw], update_s)]}
+                acting = f"{best}/{n_envs}/acting"
+                update_s = [
+                    1 / u["steps_per_s"] - 1 / a["steps_per_s"] for u, a in zip(runs[ours], runs[acting])
+                ]
+                free = [1 / (1 / w["steps_per_s"] + u) for w, u in zip(runs[raw], update_s)]
+                ceiling = {"ceiling": [{"steps_per_s": rate} for rate in free]}
                 entry["update_us_per_step"] = 1e6 * float(np.median(update_s))
                 entry["ceiling_fraction_of_raw_env"] = ratio(ceiling | runs, "ceiling", raw, "steps_per_s")
                 if with_agilerl:
