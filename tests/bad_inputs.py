@@ -18,6 +18,7 @@ from stable_baselines3.td3.policies import TD3Policy
 
 from sb3_rmaddpg import MADDPG, ParallelEnvToGym, RecurrentMADDPG
 from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
+from sb3_rmaddpg.common.replay import ReplayConfig
 from sb3_rmaddpg.rmaddpg import LstmPolicy
 
 
@@ -181,6 +182,11 @@ def buffer(**kwargs: Any) -> Callable:
     return lambda: RecurrentSequenceBuffer(**settings)
 
 
+def replay(**kwargs: Any) -> Callable:
+    """The buffer's replay settings, checked once where they are built."""
+    return lambda: ReplayConfig(**kwargs)
+
+
 def learn(steps: int, **kwargs: Any) -> Callable:
     """Construct on 10-step episodes (2 envs) and learn: for rules that only data can check."""
     return lambda: build(**kwargs)().learn(steps)
@@ -191,10 +197,10 @@ _BUFFER_ROWS = [
     ("buffer_size=-1", buffer(buffer_size=-1), ValueError, named("buffer_size", -1)),
     ("buffer_size=1.5", buffer(buffer_size=1.5), ValueError, named("buffer_size", 1.5)),
     ("n_envs=0", buffer(n_envs=0), ValueError, named("n_envs", 0)),
-    ("sequence_length=2.5", buffer(sequence_length=2.5), ValueError, named("sequence_length", 2.5)),
-    ("hidden_state='last'", buffer(hidden_state="last"), ValueError, named("hidden_state", "last")),
-    ("burn_in=-1", buffer(sequence_length=4, burn_in=-1), ValueError, named("burn_in", -1)),
-    ("burn_in without sequences", buffer(burn_in=2), ValueError, named("burn_in", 2)),
+    ("sequence_length=2.5", replay(sequence_length=2.5), ValueError, named("sequence_length", 2.5)),
+    ("hidden_state='last'", replay(hidden_state="last"), ValueError, named("hidden_state", "last")),
+    ("burn_in=-1", replay(sequence_length=4, burn_in=-1), ValueError, named("burn_in", -1)),
+    ("burn_in without sequences", replay(burn_in=2), ValueError, named("burn_in", 2)),
     (
         "buffer_size < one episode (whole episodes)",
         learn(40, buffer_size=10),

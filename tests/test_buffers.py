@@ -7,13 +7,17 @@ from conftest import TINY, TINY_NET, CountingEnv
 
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
+from sb3_rmaddpg.common.replay import ReplayConfig
 from sb3_rmaddpg.common.type_aliases import RNNStates
 
 N_AGENTS = 2
 
 
-def make_buffer(size: int = 100, n_envs: int = 1, **kwargs) -> RecurrentSequenceBuffer:
-    return RecurrentSequenceBuffer(size, n_envs, obs_dim=2, action_dim=1, n_agents=N_AGENTS, **kwargs)
+def make_buffer(size: int = 100, n_envs: int = 1, **replay) -> RecurrentSequenceBuffer:
+    """A buffer of 2-wide observations and 1-wide actions; ``replay`` are :class:`ReplayConfig`'s fields."""
+    return RecurrentSequenceBuffer(
+        size, n_envs, obs_dim=2, action_dim=1, n_agents=N_AGENTS, replay=ReplayConfig(**replay)
+    )
 
 
 def add_episodes(
@@ -161,8 +165,7 @@ def test_stored_and_zero_start_states(mode):
         n_agents=N_AGENTS,
         actor_state_size=size,
         critic_state_size=size,
-        sequence_length=2,
-        hidden_state=mode,
+        replay=ReplayConfig(sequence_length=2, hidden_state=mode),
     )
     for step in range(10):
         buffer.add(

@@ -1,7 +1,9 @@
 """save/load: same actions, same continued training (weights, optimisers, buffer, RNG), clear errors."""
 
 import io
+import json
 import os
+import zipfile
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from mpe2 import simple_speaker_listener_v4
 
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
 from sb3_rmaddpg.common.buffers import STEP_ARRAYS
+from sb3_rmaddpg.common.replay import ReplayConfig
 from sb3_rmaddpg.rmaddpg.policies import LstmPolicy, MlpPolicy
 
 
@@ -59,6 +62,30 @@ def test_load_gives_identical_deterministic_actions(tmp_path, variant):
     )
     expected = rollout_actions(model, arrival(2, seed=3))
     assert_same_rollouts(expected, rollout_actions(loaded, arrival(2, seed=3)))
+
+
+def test_zip_with_the_replay_settings_as_attributes_loads_them(tmp_path):
+    """A zip written when the three replay settings were attributes of their own (not one ReplayConfig)
+    loads with them, into the model and its buffer; ``load``'s keywords still override one of them."""
+    model = make_model("burn_in", hidden_state="zero")
+    model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(members["data"])
+    del data["replay_config"]
+    data.update(sequence_length=4, hidden_state="zero", burn_in=2)
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    expected = ReplayConfig(sequence_length=4, hidden_state="zero", burn_in=2)
+    for path in ("model.zip", "old.zip"):
+        loaded = RecurrentMADDPG.load(tmp_path / path)
+        assert loaded.replay_config == loaded.replay_buffer.replay == expected
+        assert (loaded.sequence_length, loaded.hidden_state, loaded.burn_in) == (4, "zero", 2)
+        assert "burn_in" not in vars(loaded)
+    overridden = RecurrentMADDPG.load(tmp_path / "old.zip", burn_in=1)
+    assert overridden.replay_buffer.replay == ReplayConfig(sequence_length=4, hidden_state="zero", burn_in=1)
 
 
 def test_load_heterogeneous_dict_env(tmp_path):

@@ -47,7 +47,7 @@ def test_critic_loss_uses_the_td_target(variant, terminate, monkeypatch):
     data = model.replay_buffer.sample(16)
     critic_loss, _ = model._update(data)
 
-    k = model.replay_buffer.burn_in
+    k = model.replay_buffer.replay.burn_in
     t_next = data.observations[:, k:, 1].double() + 1  # the next observation's t, the terminal one included
     mask = data.mask[:, k:].double()
     terminated = (t_next == 4) & bool(terminate)
@@ -153,7 +153,7 @@ def test_recurrent_critic_history_is_the_replayed_one(variant, monkeypatch):
         **kwargs,
     )
     model.learn(64)
-    policy, k, t = model.policy, model.replay_buffer.burn_in, 2
+    policy, k, t = model.policy, model.replay_buffer.replay.burn_in, 2
     np.random.seed(0)
     data = model.replay_buffer.sample(16)
     only_t = th.zeros_like(data.mask)

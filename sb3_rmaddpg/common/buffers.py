@@ -7,17 +7,16 @@ episode's start (where a reset cut an episode short) or past the newest stored s
 ``mask == 0``.
 """
 
+import dataclasses
 import warnings
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch as th
 
 from sb3_rmaddpg.common import validation
+from sb3_rmaddpg.common.replay import ReplayConfig
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples, RNNState, RNNStates
-
-#: Recurrent state at a sequence's start: stored with the step, or zeros.
-HiddenStateMode = Literal["stored", "zero"]
 
 #: The per-step arrays, each shaped ``(buffer_size, n_envs, ...)``.
 STEP_ARRAYS = (
@@ -44,12 +43,8 @@ class RecurrentSequenceBuffer:
     :param actor_state_size: LSTM width of the actors (0 when not recurrent)
     :param critic_state_size: LSTM width of the critics (0 when not recurrent)
     :param state_parts: parts of every recurrent state: 2 for an LSTM's ``(h, c)``, 1 for a GRU's ``(h,)``
-    :param sequence_length: steps per sampled sequence after burn-in; ``None`` samples whole
-        episodes (from their first step, padded to the longest one in the batch)
-    :param hidden_state: recurrent state at a sequence's start: ``"stored"`` (the state the
-        networks had when the step was collected, as the paper) or ``"zero"``. Whole episodes
-        always start from zeros, so states are stored only when ``sequence_length`` is set.
-    :param burn_in: leading steps of each sequence that only warm the recurrent state (R2D2)
+    :param replay: what a sampled sequence is (length, start state, burn-in); whole episodes from
+        zero states by default
     :param device: where sampled tensors go
     """
 
@@ -63,19 +58,16 @@ class RecurrentSequenceBuffer:
         actor_state_size: int = 0,
         critic_state_size: int = 0,
         state_parts: int = 2,
-        sequence_length: int | None = None,
-        hidden_state: HiddenStateMode = "stored",
-        burn_in: int = 0,
+        replay: ReplayConfig | None = None,
         device: th.device | str = "cpu",
     ) -> None:
-        self.check_settings(sequence_length, hidden_state, burn_in)
         validation.integer("buffer_size", buffer_size, minimum=1)
         validation.integer("n_envs", n_envs, minimum=1)
         validation.integer("n_agents", n_agents, minimum=1)
         self.state_parts = validation.integer("state_parts", state_parts, minimum=1)
         self.buffer_size = max(buffer_size // n_envs, 1)
         self.n_envs, self.n_agents = n_envs, n_agents
-        self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
+        self.replay = ReplayConfig() if replay is None else replay
         self.device = th.device(device)
         self.pos, self.full = 0, False
         shape = (self.buffer_size, n_envs)
@@ -86,7 +78,7 @@ class RecurrentSequenceBuffer:
         self.terminated = np.zeros(shape, dtype=bool)
         self.episode_end = np.zeros(shape, dtype=bool)
         self.episode_start = np.zeros(shape, dtype=bool)
-        store = self.keeps_states(sequence_length, hidden_state)
+        store = self.replay.stores_states
         self.actor_state_size = actor_state_size
         self.critic_state_size = critic_state_size
         # the state's parts ((h, c) or (h,)) side by side per agent; zero-width when nothing needs storing
@@ -100,26 +92,6 @@ class RecurrentSequenceBuffer:
         self.max_episode_length = 1
         # what sample() has warned about, so that each doubt is said once per buffer (per model)
         self._warned: set[str] = set()
-
-    @staticmethod
-    def check_settings(sequence_length: int | None, hidden_state: str, burn_in: int) -> None:
-        """The rules for the replay settings (the algorithm checks them too, before it builds the env)."""
-        validation.integer("sequence_length", sequence_length, minimum=1, none_ok=True)
-        validation.choice("hidden_state", hidden_state, ("stored", "zero"))
-        validation.integer("burn_in", burn_in, minimum=0)
-        validation.require(
-            not burn_in or sequence_length is not None,
-            "burn_in",
-            burn_in,
-            "0 without a sequence_length: whole episodes start from their true (zero) state, so a burn-in "
-            "would only drop each episode's first steps from the loss",
-        )
-
-    @staticmethod
-    def keeps_states(sequence_length: int | None, hidden_state: HiddenStateMode) -> bool:
-        """Whether steps are stored with the networks' recurrent states: whole episodes always start from
-        zeros, and ``hidden_state="zero"`` sequences too, so only stored-state sequences need them."""
-        return sequence_length is not None and hidden_state == "stored"
 
     @property
     def stores_states(self) -> bool:
@@ -140,9 +112,7 @@ class RecurrentSequenceBuffer:
             "stored_state_sizes": [self.actor_states.shape[-1], self.critic_states.shape[-1]],
             "state_parts": self.state_parts,
             "capacity_per_env": self.buffer_size,
-            "sequence_length": self.sequence_length,
-            "hidden_state": self.hidden_state,
-            "burn_in": self.burn_in,
+            **dataclasses.asdict(self.replay),
             "stored_steps_per_env": self.size(),
             "pos": self.pos,
             "full": self.full,
@@ -208,7 +178,8 @@ class RecurrentSequenceBuffer:
                     storage[p] = np.stack([s.cpu().numpy() for s in state]).transpose(2, 0, 1, 3)
         self._episode_length = np.where(episode_start, 1, self._episode_length + 1)
         self.max_episode_length = max(self.max_episode_length, int(self._episode_length.max()))
-        if self.sequence_length is None and self.max_episode_length > self.buffer_size:  # message built once
+        whole_episodes = self.replay.sequence_length is None
+        if whole_episodes and self.max_episode_length > self.buffer_size:  # message built once
             validation.require(
                 False,
                 "buffer_size",
@@ -221,7 +192,7 @@ class RecurrentSequenceBuffer:
 
     def _starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         """Row and env of each sequence's first step, drawn uniformly."""
-        if self.sequence_length is None:
+        if self.replay.sequence_length is None:
             candidates = np.flatnonzero(self.episode_start[: self.size()])
             if len(candidates) == 0:
                 raise RuntimeError("The buffer holds no episode start yet; add steps before sampling")
@@ -247,7 +218,7 @@ class RecurrentSequenceBuffer:
         if batch_size <= stored or "batch_size" in self._warned:
             return
         capacity = self.buffer_size * self.n_envs
-        if self.sequence_length is None:
+        if self.replay.sequence_length is None:
             length, unit = self.max_episode_length, "episodes"
             fit = self.buffer_size // length * self.n_envs
             seen = "" if self._any_episode_ended() else " so far"
@@ -268,27 +239,26 @@ class RecurrentSequenceBuffer:
         episodes."""
         if self.size() == 0:
             raise RuntimeError("Cannot sample from an empty buffer")
+        length, burn_in = self.replay.sequence_length, self.replay.burn_in
         validation.require(
-            self.max_episode_length > self.burn_in or not self._any_episode_ended(),
+            self.max_episode_length > burn_in or not self._any_episode_ended(),
             "burn_in",
-            self.burn_in,
+            burn_in,
             f"below the episode length (the longest episode stored has {self.max_episode_length} steps): "
             "every step of a shorter episode is burn-in, none is left to learn from",
         )
         longest = self.max_episode_length
-        too_long = self.sequence_length is not None and self.sequence_length > longest
+        too_long = length is not None and length > longest
         if too_long and "sequence_length" not in self._warned and self._any_episode_ended():
             # A warning: episode lengths may vary, and a longer episode would use the whole length.
             self._warn_once(
                 "sequence_length",
-                f"sequence_length={self.sequence_length} is longer than any episode stored (the longest has "
+                f"sequence_length={length} is longer than any episode stored (the longest has "
                 f"{longest} steps): sequences stop at their episode's end, so none is longer than {longest} "
                 "steps. Set sequence_length to at most the episode length, or None for whole episodes.",
             )
         rows, envs = self._starts(batch_size)
-        steps = (
-            self.max_episode_length if self.sequence_length is None else self.burn_in + self.sequence_length
-        )
+        steps = self.max_episode_length if length is None else burn_in + length
         offsets = np.arange(steps)
         index = (rows[:, None] + offsets) % self.buffer_size
         env_index = envs[:, None]
@@ -302,7 +272,7 @@ class RecurrentSequenceBuffer:
         boundaries_before = np.cumsum(ends, axis=1) - ends + np.cumsum(later_starts, axis=1)
         mask = (offsets < available[:, None]) & (boundaries_before == 0)
         # trim padding common to the whole batch, keeping one step past burn-in (all padding if need be)
-        steps = max(int(mask.sum(axis=1).max()), self.burn_in + 1)
+        steps = max(int(mask.sum(axis=1).max()), burn_in + 1)
         index, mask = index[:, :steps], mask[:, :steps]
         states = RNNStates(
             self._start_state(self.actor_states, rows, envs, self.actor_state_size, batch_size),

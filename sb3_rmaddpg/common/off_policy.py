@@ -10,9 +10,12 @@ critics' recurrent state per env, a sequence replay buffer and per-episode means
 What it asks of the policy is :class:`~sb3_rmaddpg.common.policies.MultiAgentRecurrentPolicy`'s contract;
 ``predict`` with ``state``/``episode_start`` is the policy's (SB3's ``BaseAlgorithm.predict`` hands on to
 it, as sb3-contrib's RecurrentPPO). Saves that never leave a half-written file, clear load errors and
-replay-buffer files of the stored steps are :class:`~sb3_rmaddpg.common.save_util.SaveLoadMixin`'s.
+replay-buffer files of the stored steps are :mod:`~sb3_rmaddpg.common.save_util`'s.
 """
 
+import dataclasses
+import io
+import pathlib
 import warnings
 from collections import deque
 from typing import Any, ClassVar, TypeVar
@@ -36,7 +39,7 @@ from stable_baselines3.common.utils import safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common import validation
-from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
+from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
 from sb3_rmaddpg.common.learn_plan import (
     TorchThreads,
     announce_plan,
@@ -46,7 +49,8 @@ from sb3_rmaddpg.common.learn_plan import (
 )
 from sb3_rmaddpg.common.metrics import EpisodeMetrics
 from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
-from sb3_rmaddpg.common.save_util import SaveLoadMixin
+from sb3_rmaddpg.common.replay import ReplayConfig
+from sb3_rmaddpg.common.save_util import SaveLoadMixin, load_buffer, owner_header, save_buffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
 from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 
@@ -75,14 +79,22 @@ def _warn_without_cuda(device: th.device | str) -> None:
         )
 
 
+def _replay_setting(name: str) -> property:
+    """A read-only attribute of the algorithm that is :attr:`replay_config`'s field ``name``."""
+    return property(
+        lambda self: getattr(self.replay_config, name),
+        doc=f"``replay_config.{name}`` (see :class:`~sb3_rmaddpg.common.replay.ReplayConfig`).",
+    )
+
+
 class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
     """Base class for centralised-critic multi-agent learners (MADDPG, R-MADDPG, ...).
 
     :param env: an env id, a Gymnasium env with joint spaces, a PettingZoo ``ParallelEnv``, a
         callable making either, or an SB3 ``VecEnv`` (e.g. ``make_arrival_vec_env``)
-    :param sequence_length: steps per replayed sequence; ``None`` replays whole episodes
-    :param hidden_state: ``"stored"`` or ``"zero"`` recurrent state at a sequence's start
-    :param burn_in: leading steps of each sequence that only warm the recurrent state
+    :param replay_config: what a replayed sequence is (length, start state, burn-in); ``None``: whole
+        episodes. Subclasses build it from their ``sequence_length``, ``hidden_state`` and ``burn_in``
+        arguments, before the env is made.
     :param n_envs: copies of the env to run side by side (env id or callable only)
     :param vec_env_cls: ``DummyVecEnv`` (default) or ``SubprocVecEnv`` for those copies
     :param env_kwargs: keyword arguments for the env id or callable
@@ -108,9 +120,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         gamma: float,
         train_freq: int | tuple[int, str],
         gradient_steps: int,
-        sequence_length: int | None = None,
-        hidden_state: HiddenStateMode = "stored",
-        burn_in: int = 0,
+        replay_config: ReplayConfig | None = None,
         n_envs: int = 1,
         vec_env_cls: type[VecEnv] | None = None,
         env_kwargs: dict[str, Any] | None = None,
@@ -134,7 +144,6 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         train_freq = validation.train_freq(train_freq)
         # -1: as many updates as steps collected (SB3's convention); 0 would never train
         gradient_steps = validation.integer("gradient_steps", gradient_steps, minimum=1, also=(-1,))
-        RecurrentSequenceBuffer.check_settings(sequence_length, hidden_state, burn_in)
         stats_window_size = validation.integer("stats_window_size", stats_window_size, minimum=1)
         verbose = validation.integer("verbose", verbose, minimum=0)
         seed = validation.integer("seed", seed, minimum=0, none_ok=True)
@@ -167,7 +176,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
             sde_support=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.Dict),
         )
-        self.sequence_length, self.hidden_state, self.burn_in = sequence_length, hidden_state, burn_in
+        self.replay_config = ReplayConfig() if replay_config is None else replay_config
         self.torch_threads = check_torch_threads(torch_threads)
         self._last_dump_timesteps: int | None = None
         self._rnn_states: RNNStates | None = None
@@ -183,7 +192,24 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         venv = make_multiagent_vec_env(env, monitor_wrapper=monitor_wrapper)
         return BaseAlgorithm._wrap_env(venv, verbose, monitor_wrapper)
 
+    sequence_length = _replay_setting("sequence_length")
+    hidden_state = _replay_setting("hidden_state")
+    burn_in = _replay_setting("burn_in")
+
+    def _take_replay_settings(self) -> None:
+        """Fold replay settings that ``load`` set as plain attributes into :attr:`replay_config`: zips
+        saved before the settings were one config hold them so, as do ``load(path, burn_in=...)``'s
+        keywords. The properties above would hide them otherwise."""
+        given = {
+            field.name: self.__dict__.pop(field.name)
+            for field in dataclasses.fields(ReplayConfig)
+            if field.name in self.__dict__
+        }
+        if given:
+            self.replay_config = dataclasses.replace(self.replay_config, **given)
+
     def _setup_model(self) -> None:
+        self._take_replay_settings()
         validation.require(
             getattr(self, "observation_space", None) is not None,
             "env",
@@ -209,11 +235,34 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
             actor_state_size=self.policy.actor_state_size,
             critic_state_size=self.policy.critic_state_size,
             state_parts=len(self.policy.state_parts),
-            sequence_length=self.sequence_length,
-            hidden_state=self.hidden_state,
-            burn_in=self.burn_in,
+            replay=self.replay_config,
             device=self.device,
         )
+
+    def _buffer_owner(self) -> dict[str, Any]:
+        """What a replay-buffer file records of this model, and loading checks."""
+        return owner_header(
+            type(self).__name__, self.observation_space, self.action_space, self.policy.joint.agents
+        )
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Save the replay buffer's stored steps (not its empty capacity), atomically, with a header that
+        :meth:`load_replay_buffer` checks (:mod:`~sb3_rmaddpg.common.save_util`); ``.pkl`` is added to a
+        path without a suffix, as in SB3."""
+        save_buffer(path, self.replay_buffer, self._buffer_owner())
+
+    def load_replay_buffer(
+        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
+    ) -> None:
+        """Load a buffer saved by :meth:`save_replay_buffer` into one of this model's capacity (the trajectory
+        in progress is kept; ``truncate_last_traj`` is SB3's, for HER only).
+
+        :raises ValueError: naming the file, if it is no buffer file of this package (a model zip, truncated,
+            damaged) or comes from a model with other spaces, agents, number of envs or stored states
+        """
+        buffer = self._make_replay_buffer()
+        load_buffer(path, buffer, self._buffer_owner())
+        self.replay_buffer = buffer
 
     @classmethod
     def _check_policy(cls, policy: Any) -> type:
@@ -233,8 +282,7 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
     @property
     def _steps_critic(self) -> bool:
         """Whether the rollout steps the critics too: only to store their states for the buffer."""
-        stored = RecurrentSequenceBuffer.keeps_states(self.sequence_length, self.hidden_state)
-        return stored and self.policy.critic_state_size > 0
+        return self.replay_config.stores_states and self.policy.critic_state_size > 0
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), *_PER_RUN_STATE]

@@ -1,8 +1,10 @@
 """Model zips and replay-buffer files: written atomically, and read back with errors that say why not.
 
 :class:`SaveLoadMixin` gives the algorithm SB3's ``save``/``load`` with two changes: a save is written beside
-its target and renamed over it, and a file that cannot be loaded raises a ``ValueError`` naming it. Its
-``save_replay_buffer``/``load_replay_buffer`` write and read the buffer files below.
+its target and renamed over it, and a file that cannot be loaded raises a ``ValueError`` naming it. The
+algorithm's ``save_replay_buffer``/``load_replay_buffer`` write and read the buffer files below through
+:func:`save_buffer` and :func:`load_buffer`, which know the buffer and a description of its model
+(:func:`owner_header`), not the algorithm.
 
 Replay-buffer files hold only the stored steps, with a header that loading checks.
 
@@ -25,7 +27,8 @@ import json
 import pathlib
 import sys
 import zipfile
-from typing import TYPE_CHECKING, Any, BinaryIO, TypeVar
+from collections.abc import Sequence
+from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 import torch as th
@@ -34,9 +37,6 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
 from sb3_rmaddpg.common.utils import write_atomically
-
-if TYPE_CHECKING:
-    from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
 
 FORMAT = "sb3-rmaddpg replay buffer"
 #: Version of the file layout; files of a later version are refused.
@@ -79,21 +79,29 @@ def _existing(path: str | pathlib.Path, suffix: str) -> pathlib.Path:
     return path if path.is_file() else pathlib.Path(f"{path}{suffix}")
 
 
-def model_header(model: "MultiAgentOffPolicyAlgorithm") -> dict[str, Any]:
-    """What a buffer file records of its model and buffer; loading compares it with the loading model's."""
+def owner_header(
+    algorithm: str, observation_space: spaces.Space, action_space: spaces.Space, agents: Sequence[str]
+) -> dict[str, Any]:
+    """What a buffer file records of the model it belongs to; loading compares it with the loading model's."""
     return {
-        "algorithm": type(model).__name__,
-        "observation_space": describe_space(model.observation_space),
-        "action_space": describe_space(model.action_space),
-        "agents": list(model.policy.joint.agents),
-        **model.replay_buffer.layout(),
+        "algorithm": algorithm,
+        "observation_space": describe_space(observation_space),
+        "action_space": describe_space(action_space),
+        "agents": list(agents),
     }
 
 
-def save_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> None:
-    """Write the stored steps of ``model``'s buffer, with the header, to ``path`` (atomically) or a file."""
-    arrays = model.replay_buffer.stored()
-    header = {"format": FORMAT, "version": VERSION, "sb3_rmaddpg": PACKAGE_VERSION, **model_header(model)}
+def save_buffer(path: PathOrFile, buffer: RecurrentSequenceBuffer, owner: dict[str, Any]) -> None:
+    """Write ``buffer``'s stored steps, with a header of ``owner`` (:func:`owner_header`) and the buffer's
+    own entries, to ``path`` (atomically) or a file."""
+    arrays = buffer.stored()
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "sb3_rmaddpg": PACKAGE_VERSION,
+        **owner,
+        **buffer.layout(),
+    }
     header["arrays"] = list(arrays)
 
     def write(file: BinaryIO) -> None:
@@ -183,9 +191,10 @@ def check_header(name: str, header: dict[str, Any], expected: dict[str, Any]) ->
         )
 
 
-def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> RecurrentSequenceBuffer:
-    """Check the file's header against ``model``, then read it into a new buffer of ``model``'s capacity."""
-    expected = model_header(model)
+def load_buffer(path: PathOrFile, buffer: RecurrentSequenceBuffer, owner: dict[str, Any]) -> None:
+    """Check the file's header against ``owner`` (:func:`owner_header`) and the empty ``buffer``, then fill
+    ``buffer`` (of its own capacity) with the file's steps."""
+    expected = {**owner, **buffer.layout()}
     name, archive = _open(path)
     with archive:
         header = _read_header(name, archive)
@@ -195,11 +204,10 @@ def load_buffer(path: PathOrFile, model: "MultiAgentOffPolicyAlgorithm") -> Recu
             for key in header["arrays"]:
                 with archive.open(f"{key}.npy") as member:
                     arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
-            buffer = model._make_replay_buffer()
             buffer.restore(arrays, header["pos"], header["full"], header["max_episode_length"])
         except (ValueError, zipfile.BadZipFile, KeyError, EOFError, OSError, TypeError) as error:
+            # a header entry of the wrong type (a string for pos, ...) is a TypeError in restore
             raise ValueError(f"Cannot load a replay buffer from {name}: damaged file ({error!r})") from error
-    return buffer
 
 
 #: The members without which a model zip cannot load: SB3's "data" (settings and spaces) and the weights.
@@ -242,7 +250,7 @@ def check_model_zip(path: PathOrFile) -> None:
 
 class SaveLoadMixin:
     """SB3's ``save``/``load`` for :class:`~sb3_rmaddpg.common.off_policy.MultiAgentOffPolicyAlgorithm`
-    (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``), and its replay-buffer files."""
+    (first in its bases, so ``super()`` is SB3's ``BaseAlgorithm``)."""
 
     def save(
         self,
@@ -279,30 +287,6 @@ class SaveLoadMixin:
         try:
             check_model_zip(path)
             return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except (
-            ValueError,
-            KeyError,
-            EOFError,
-            RuntimeError,
-            AssertionError,
-            AttributeError,
-            TypeError,
-        ) as error:
+        # TypeError: the zip's policy class is not this algorithm's (another algorithm saved it)
+        except (ValueError, KeyError, EOFError, RuntimeError, AssertionError, TypeError) as error:
             raise ValueError(f"Cannot load a {cls.__name__} from {path}: {error}") from error
-
-    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """Save the replay buffer's stored steps (not its empty capacity), atomically, with a header that
-        :meth:`load_replay_buffer` checks (:mod:`~sb3_rmaddpg.common.save_util`); ``.pkl`` is added to a
-        path without a suffix, as in SB3."""
-        save_buffer(path, self)  # type: ignore[arg-type]
-
-    def load_replay_buffer(
-        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
-    ) -> None:
-        """Load a buffer saved by :meth:`save_replay_buffer` into one of this model's capacity (the trajectory
-        in progress is kept; ``truncate_last_traj`` is SB3's, for HER only).
-
-        :raises ValueError: naming the file, if it is no buffer file of this package (a model zip, truncated,
-            damaged) or comes from a model with other spaces, agents, number of envs or stored states
-        """
-        self.replay_buffer = load_buffer(path, self)  # type: ignore[arg-type]

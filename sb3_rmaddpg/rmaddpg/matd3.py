@@ -36,11 +36,11 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common import validation
-from sb3_rmaddpg.common.buffers import HiddenStateMode, RecurrentSequenceBuffer
 from sb3_rmaddpg.common.divergence import DIVERGENCE_THRESHOLD, UpdateGuard
 from sb3_rmaddpg.common.learn_plan import TorchThreads
 from sb3_rmaddpg.common.networks import clip_grad_norm_per_member
 from sb3_rmaddpg.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_rmaddpg.common.replay import HiddenStateMode, ReplayConfig
 from sb3_rmaddpg.common.returns import lambda_targets, n_step_targets
 from sb3_rmaddpg.common.type_aliases import RecurrentSequenceSamples
 from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
@@ -138,9 +138,10 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         self.target_policy_noise = validation.number("target_policy_noise", target_policy_noise, 0)
         self.target_noise_clip = validation.number("target_noise_clip", target_noise_clip, 0)
         n_steps = validation.integer("n_steps", n_steps, minimum=1)
-        RecurrentSequenceBuffer.check_settings(sequence_length, hidden_state, burn_in)
+        # before the env is made, as every argument here
+        replay_config = ReplayConfig(sequence_length, hidden_state, burn_in)
         validation.require(
-            sequence_length is None or n_steps <= sequence_length,
+            replay_config.sequence_length is None or n_steps <= replay_config.sequence_length,
             "n_steps",
             n_steps,
             f"at most sequence_length={sequence_length}: a return cannot look past its sequence's end",
@@ -175,9 +176,7 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
             gamma=gamma,
             train_freq=train_freq,
             gradient_steps=gradient_steps,
-            sequence_length=sequence_length,
-            hidden_state=hidden_state,
-            burn_in=burn_in,
+            replay_config=replay_config,
             n_envs=n_envs,
             vec_env_cls=vec_env_cls,
             env_kwargs=env_kwargs,

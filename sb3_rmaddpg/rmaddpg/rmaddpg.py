@@ -10,9 +10,9 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_rmaddpg.common.buffers import HiddenStateMode
 from sb3_rmaddpg.common.divergence import DIVERGENCE_THRESHOLD
 from sb3_rmaddpg.common.learn_plan import TorchThreads
+from sb3_rmaddpg.common.replay import HiddenStateMode
 from sb3_rmaddpg.rmaddpg.matd3 import RecurrentMATD3
 from sb3_rmaddpg.rmaddpg.paper import PAPER_HYPERPARAMS
 from sb3_rmaddpg.rmaddpg.policies import MlpPolicy, RMADDPGPolicy
