@@ -10,21 +10,21 @@ from sb3_rmaddpg.common.distributions import CategoricalCodec, TanhCodec, make_c
 
 def test_discrete_greedy_action_is_the_argmax_shifted_by_start() -> None:
     codec = make_codec(spaces.Discrete(4, start=2))
-    logits = th.tensor([[0.1, 2.0, -1.0, 0.5], [3.0, 0.0, 0.0, 0.0]])
+    logits = np.array([[0.1, 2.0, -1.0, 0.5], [3.0, 0.0, 0.0, 0.0]], dtype=np.float32)
     choice, encoding = codec.act(logits, deterministic=True)
     assert choice.tolist() == [[1], [0]]
-    assert th.equal(encoding, th.tensor([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]))
-    assert codec.to_env(choice.numpy()).tolist() == [3, 2]  # Discrete: one scalar per row
+    np.testing.assert_array_equal(encoding, [[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
+    assert codec.to_env(choice).tolist() == [3, 2]  # Discrete: one scalar per row
 
 
 def test_sampled_discrete_actions_follow_the_softmax_of_the_logits() -> None:
     """Gumbel-max sampling: the frequencies of the executed actions are softmax(logits)."""
-    th.manual_seed(0)
-    logits = th.tensor([1.0, 0.0, -1.0, 0.5])
-    choice, _ = make_codec(spaces.Discrete(4)).act(logits.expand(40_000, 4), deterministic=False)
-    frequencies = th.bincount(choice.ravel(), minlength=4).double() / choice.numel()
-    expected = th.softmax(logits.double(), dim=0)
-    assert th.allclose(frequencies, expected, atol=0.01), (frequencies, expected)
+    np.random.seed(0)
+    logits = np.array([1.0, 0.0, -1.0, 0.5], dtype=np.float32)
+    choice, _ = make_codec(spaces.Discrete(4)).act(np.tile(logits, (40_000, 1)), deterministic=False)
+    frequencies = np.bincount(choice.ravel(), minlength=4) / choice.size
+    expected = th.softmax(th.as_tensor(logits, dtype=th.float64), dim=0).numpy()
+    np.testing.assert_allclose(frequencies, expected, atol=0.01)
 
 
 @pytest.mark.parametrize("stored_actions", ["one_hot", "soft"])
@@ -34,18 +34,18 @@ def test_multidiscrete_parts_are_encoded_one_by_one(stored_actions: str) -> None
     space = spaces.MultiDiscrete([[3, 4]], start=[[1, 0]])
     codec = make_codec(space, stored_actions=stored_actions)
     assert codec.logits_dim == codec.critic_dim == 7
-    th.manual_seed(1)
-    choice, encoding = codec.act(th.randn(64, 7), deterministic=False)
+    np.random.seed(1)
+    choice, encoding = codec.act(np.random.standard_normal((64, 7)).astype(np.float32), deterministic=False)
     assert choice.shape == (64, 2)
-    first, second = encoding.split([3, 4], dim=-1)
+    first, second = np.split(encoding, [3], axis=-1)
     for part, chosen in ((first, choice[:, 0]), (second, choice[:, 1])):
-        assert th.allclose(part.sum(dim=-1), th.ones(64))
-        assert th.equal(part.argmax(dim=-1), chosen)
+        np.testing.assert_allclose(part.sum(axis=-1), np.ones(64), rtol=1e-6)
+        np.testing.assert_array_equal(part.argmax(axis=-1), chosen)
         if stored_actions == "one_hot":
-            assert set(part.unique().tolist()) <= {0.0, 1.0}
+            assert set(np.unique(part).tolist()) <= {0.0, 1.0}
         else:
             assert ((part > 0) & (part < 1)).any()
-    env_action = codec.to_env(choice.numpy())
+    env_action = codec.to_env(choice)
     assert env_action.shape == (64, 1, 2)
     assert all(space.contains(a) for a in env_action)
 
@@ -65,16 +65,17 @@ def test_box_actions_map_minus_one_and_one_to_the_bounds() -> None:
     action = codec.to_env(np.array([[-1.0, 1.0], [0.0, 0.0]]))
     assert action.dtype == np.float32
     assert action.tolist() == [[-2.0, 10.0], [0.0, 5.0]]
-    greedy, encoding = codec.act(th.tensor([[100.0, -100.0]]), deterministic=True)
-    assert th.equal(greedy, encoding) and th.allclose(greedy, th.tensor([[1.0, -1.0]]))
+    greedy, encoding = codec.act(np.array([[100.0, -100.0]], dtype=np.float32), deterministic=True)
+    np.testing.assert_array_equal(greedy, encoding)
+    np.testing.assert_allclose(greedy, [[1.0, -1.0]])
 
 
 def test_box_exploration_noise_stays_inside_the_bounds() -> None:
     codec = TanhCodec(spaces.Box(-1.0, 1.0, shape=(3,)), noise_std=5.0)
-    th.manual_seed(2)
-    noisy, _ = codec.act(th.zeros(1000, 3), deterministic=False)
-    assert noisy.abs().max() <= 1.0 and noisy.std() > 0.5
-    assert th.equal(codec.act(th.zeros(4, 3), deterministic=True)[0], th.zeros(4, 3))
+    np.random.seed(2)
+    noisy, _ = codec.act(np.zeros((1000, 3), dtype=np.float32), deterministic=False)
+    assert np.abs(noisy).max() <= 1.0 and noisy.std() > 0.5
+    np.testing.assert_array_equal(codec.act(np.zeros((4, 3), np.float32), deterministic=True)[0], 0.0)
 
 
 @pytest.mark.parametrize(

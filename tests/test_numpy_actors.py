@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY, TINY_NET, BoxTeamEnv, TinyParallelEnv
+from conftest import TINY, TINY_NET, BoxTeamEnv, TinyParallelEnv, arrival
 from test_predict import ThreeAgentEnv
 from torch import nn
 
@@ -13,27 +13,29 @@ from sb3_rmaddpg import RecurrentMADDPG
 
 
 def torch_act(policy, obs: th.Tensor, state, deterministic: bool = True):
-    """The torch actors' deterministic step: logits, then each codec's own ``act``."""
-    with th.no_grad():
-        logits, state = policy.actor_logits(obs.unsqueeze(1), state)
-        parts = [codec.act(lg[:, :, 0], deterministic) for codec, lg in zip(policy.codecs, logits)]
-    actions = [np.empty(0)] * policy.joint.n_agents
-    for gi, (action, _) in enumerate(parts):
-        values = policy.codecs[gi].to_env(action.numpy())
-        for member, agent in enumerate(policy.groups[gi]):
-            actions[agent] = values[member]
-    return actions, policy._agent_order([encoding for _, encoding in parts]), state
+    """``policy.act`` through the torch actors, as on a GPU (or with layers NumPy has no twin for)."""
+    twin = policy._numpy_actors()
+    policy._numpy_twin = None
+    try:
+        return policy.act(obs, state, deterministic)
+    finally:
+        policy._numpy_twin = twin
 
 
 def assert_same_step(policy, obs: th.Tensor, state) -> None:
-    actions, encoding, next_state = policy.act(obs, state, deterministic=True)
-    expected_actions, expected_encoding, expected_state = torch_act(policy, obs, state)
-    for got, expected in zip(actions, expected_actions):
-        np.testing.assert_allclose(got, expected, atol=1e-5)
-        assert got.dtype == expected.dtype
-    th.testing.assert_close(encoding, expected_encoding, atol=1e-5, rtol=1e-5)
-    for got, expected in zip(next_state, expected_state):
-        th.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+    """The NumPy twin's step is the torch actors' step: the greedy one, and the one sampled after the
+    same seed."""
+    for deterministic in (True, False):
+        np.random.seed(0)
+        actions, encoding, next_state = policy.act(obs, state, deterministic)
+        np.random.seed(0)
+        expected_actions, expected_encoding, expected_state = torch_act(policy, obs, state, deterministic)
+        for got, expected in zip(actions, expected_actions):
+            np.testing.assert_allclose(got, expected, atol=1e-5)
+            assert got.dtype == expected.dtype
+        th.testing.assert_close(encoding, expected_encoding, atol=1e-5, rtol=1e-5)
+        for got, expected in zip(next_state, expected_state):
+            th.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
 
 
 def random_step(policy, n_envs: int = 5, seed: int = 0):
@@ -118,5 +120,41 @@ def test_layers_without_a_numpy_twin_act_in_torch():
     model = RecurrentMADDPG(
         "MlpPolicy", BoxTeamEnv(), policy_kwargs={**TINY_NET, "activation_fn": nn.ELU}, seed=0
     )
-    assert model.policy._numpy_actors() is None
-    assert_same_step(model.policy, *random_step(model.policy))
+    policy = model.policy
+    assert policy._numpy_actors() is None
+    obs, state = random_step(policy)
+    _, encoding, _ = policy.act(obs, state, deterministic=True)
+    with th.no_grad():
+        logits, _ = policy.actor_logits(obs.unsqueeze(1), state)
+    th.testing.assert_close(encoding, th.tanh(th.cat(policy.layout.per_agent(logits), dim=-1))[:, 0])
+
+
+DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not th.cuda.is_available(), reason="no GPU"))]
+
+
+@pytest.mark.parametrize(
+    ("policy", "rnn_type"), [("MlpPolicy", "lstm"), ("LstmPolicy", "lstm"), ("LstmPolicy", "gru")]
+)
+@pytest.mark.parametrize("env", [arrival, BoxTeamEnv])
+@pytest.mark.parametrize("torch_device", DEVICES)
+def test_a_seed_samples_the_same_rollout_on_either_path(policy, rnn_type, env, torch_device):
+    """One seed, one rollout: the torch actors (on ``torch_device``) and the NumPy twin sample the same
+    actions, because the codecs act on either path's logits alike and draw from one generator."""
+    steps, kwargs = 32, {**TINY_NET, "rnn_type": rnn_type}  # 8 rollouts of train_freq=4 steps
+    runs = {}
+    for path in ("numpy", "torch"):
+        device = "cpu" if path == "numpy" else torch_device
+        model = RecurrentMADDPG(
+            policy, env(), policy_kwargs=kwargs, device=device, seed=0, **{**TINY, "learning_starts": 1_000}
+        )
+        if path == "torch":
+            model.policy._numpy_twin = None
+        model.learn(steps)
+        assert (model.policy._numpy_actors() is not None) == (path == "numpy")
+        runs[path] = model.replay_buffer
+    numpy_run, torch_run = runs["numpy"], runs["torch"]
+    rows = numpy_run.size()
+    assert rows * numpy_run.n_envs == steps and torch_run.size() == rows
+    np.testing.assert_allclose(torch_run.actions[:rows], numpy_run.actions[:rows], atol=1e-5)
+    np.testing.assert_allclose(torch_run.observations[:rows], numpy_run.observations[:rows], atol=1e-5)
+    assert numpy_run.actions[:rows].std(axis=0).max() > 0.05  # sampled actions, not one repeated

@@ -110,7 +110,7 @@ def test_layout_of_equal_agents_is_one_group():
     np.testing.assert_array_equal(layout.obs_offsets, [0, 3, 6, 9])
     np.testing.assert_array_equal(layout.obs_columns(0), [[0, 1, 2], [3, 4, 5], [6, 7, 8]])
     np.testing.assert_array_equal(layout.agent_perm, [0, 1, 2])
-    np.testing.assert_array_equal(layout.action_perm, np.arange(15))
+    assert layout.member_of == [(0, 0), (0, 1), (0, 2)]
 
 
 def test_layout_of_interleaved_heterogeneous_agents():
@@ -127,8 +127,8 @@ def test_layout_of_interleaved_heterogeneous_agents():
     np.testing.assert_array_equal(rows[layout.group_order][layout.agent_perm], rows)
     joint = np.arange(layout.action_dim)  # a joint action row in agent order
     offsets = layout.action_offsets
-    by_group = np.concatenate([joint[offsets[a] : offsets[a + 1]] for a in layout.group_order])
-    np.testing.assert_array_equal(by_group[layout.action_perm], joint)
+    stacks = [np.stack([joint[offsets[a] : offsets[a + 1]] for a in group]) for group in layout.groups]
+    np.testing.assert_array_equal(np.concatenate(layout.per_agent(stacks)), joint)
     mask = layout.own_action_mask
     assert mask.shape == (3, 12)
     np.testing.assert_array_equal(mask.sum(axis=1), [3, 6, 3])

@@ -59,13 +59,18 @@ def test_critic_loss_uses_the_td_target(variant, terminate, monkeypatch):
         assert critic_loss[agent] == pytest.approx(expected.item(), rel=1e-5)
 
 
+def in_agent_order(policy):
+    """The policy's group outputs side by side in agent order: its soft actions without the sampling."""
+    return lambda per_group: th.cat(policy.layout.per_agent(per_group), dim=-1)
+
+
 @pytest.mark.parametrize("variant", ["mlp", "critic_only", "lstm", "burn_in"])
 def test_target_actions_are_the_target_actors_at_the_next_observation(variant, monkeypatch):
     """a'_{t+1} given to the target critic is the target actors' action at o_{t+1}: memoryless target
     actors read o_{t+1} alone, recurrent ones reach it unrolled from o_0 over the real observations."""
     model = filled_model(variant, terminate=False)
     policy = model.policy
-    monkeypatch.setattr(policy, "soft_actions", policy._agent_order)  # the logits, without noise
+    monkeypatch.setattr(policy, "soft_actions", in_agent_order(policy))  # the logits, without noise
     seen = {}
 
     def next_q_values(obs, actions, next_obs, next_actions, state):
@@ -78,10 +83,10 @@ def test_target_actions_are_the_target_actors_at_the_next_observation(variant, m
         if policy.actor_state_size:
             history = th.cat([data.observations[:, :1], data.next_observations], dim=1)
             logits, _ = policy.actor_logits(history, data.states.actor, target=True)
-            expected = policy._agent_order(logits)[:, 1:]
+            expected = in_agent_order(policy)(logits)[:, 1:]
         else:  # one step at a time, each from o_{t+1} alone
             steps = [
-                policy._agent_order(policy.actor_logits(step, data.states.actor, target=True)[0])
+                in_agent_order(policy)(policy.actor_logits(step, data.states.actor, target=True)[0])
                 for step in data.next_observations.split(1, dim=1)
             ]
             expected = th.cat(steps, dim=1)
@@ -212,18 +217,18 @@ def test_stored_actions_soft_or_one_hot() -> None:
     codecs = {
         mode: make_codec(spaces.MultiDiscrete([5, 2]), stored_actions=mode) for mode in ("one_hot", "soft")
     }
-    logits = th.randn(6, 7)
+    logits = np.random.default_rng(0).standard_normal((6, 7)).astype(np.float32)
     actions, encodings = {}, {}
     for mode, codec in codecs.items():
-        th.manual_seed(0)
+        np.random.seed(0)
         actions[mode], encodings[mode] = codec.act(logits, deterministic=False)
-    assert th.equal(actions["soft"], actions["one_hot"])
+    np.testing.assert_array_equal(actions["soft"], actions["one_hot"])
     for index, part in enumerate((slice(0, 5), slice(5, 7))):
         soft, one_hot = encodings["soft"][:, part], encodings["one_hot"][:, part]
-        th.testing.assert_close(soft.sum(-1), th.ones(6))
-        assert th.equal(soft.argmax(-1), actions["soft"][:, index])
-        assert th.equal(one_hot.argmax(-1), actions["soft"][:, index])
-        assert ((soft > 0) & (soft < 1)).all() and set(one_hot.unique().tolist()) == {0.0, 1.0}
+        np.testing.assert_allclose(soft.sum(-1), np.ones(6), rtol=1e-6)
+        np.testing.assert_array_equal(soft.argmax(-1), actions["soft"][:, index])
+        np.testing.assert_array_equal(one_hot.argmax(-1), actions["soft"][:, index])
+        assert ((soft > 0) & (soft < 1)).all() and set(np.unique(one_hot).tolist()) == {0.0, 1.0}
     model = RecurrentMADDPG(
         "LstmPolicy", arrival(2), policy_kwargs={**TINY_NET, "stored_actions": "soft"}, **TINY
     )

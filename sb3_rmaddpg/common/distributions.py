@@ -6,6 +6,11 @@ argmax when deterministic) goes to the env. Box spaces use a deterministic tanh 
 exploration noise, as DDPG. Either way the replay buffer stores the *critic encoding* of the action
 actually taken ([-1, 1]-scaled for boxes; for categorical parts one-hot, or with ``stored_actions="soft"``
 the Gumbel-softmax sample whose argmax was taken), so the critic is trained on what happened.
+
+Acting (:meth:`ActionCodec.act`) works on NumPy arrays whichever network computed the logits (torch on a GPU,
+the NumPy twin on CPU), and samples from NumPy's global generator, which the model seeds: one seed gives the
+same sampled actions on every acting path. The update's differentiable :meth:`ActionCodec.soft_sample` stays
+in torch.
 """
 
 from abc import ABC, abstractmethod
@@ -34,8 +39,9 @@ class ActionCodec(ABC):
         """A differentiable action (critic encoding) for the policy gradient and the targets."""
 
     @abstractmethod
-    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
-        """The action to execute, as ``(env_action, critic_encoding)``."""
+    def act(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The action to execute for ``logits`` ``(..., logits_dim)``, as ``(env_action, critic_encoding)``;
+        a sample drawn from NumPy's global generator unless ``deterministic``."""
 
     @abstractmethod
     def to_env(self, env_action: np.ndarray) -> np.ndarray:
@@ -69,25 +75,12 @@ class CategoricalCodec(ActionCodec):
         parts = logits.split(self.nvec, dim=-1)
         return th.cat([F.gumbel_softmax(part, tau=self.temperature) for part in parts], dim=-1)
 
-    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
+    def act(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
         if not deterministic:  # Gumbel-max: the argmax of Gumbel-perturbed logits is a categorical sample
-            logits = logits - th.empty_like(logits).exponential_().log()
-        parts = logits.split(self.nvec, dim=-1)
-        choices = [part.argmax(dim=-1) for part in parts]
-        if self.soft_encoding:  # softmax of the perturbed logits: the Gumbel-softmax sample of this action
-            encoding = th.cat([F.softmax(part / self.temperature, dim=-1) for part in parts], dim=-1)
-        else:
-            encoding = th.cat([F.one_hot(c, n).to(logits.dtype) for c, n in zip(choices, self.nvec)], dim=-1)
-        return th.stack(choices, dim=-1), encoding
-
-    def act_numpy(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`act` on arrays, drawing from NumPy's global generator (seeded with the model), for the
-        NumPy acting path (:mod:`sb3_rmaddpg.rmaddpg.numpy_actors`)."""
-        if not deterministic:
             logits = logits - np.log(np.random.standard_exponential(logits.shape)).astype(np.float32)
         parts = np.split(logits, self._splits, axis=-1)
         choices = [part.argmax(axis=-1) for part in parts]
-        if self.soft_encoding:
+        if self.soft_encoding:  # softmax of the perturbed logits: the Gumbel-softmax sample of this action
             encoding = np.concatenate([_softmax(part / self.temperature) for part in parts], axis=-1)
         else:
             encoding = np.concatenate([eye[c] for c, eye in zip(choices, self._eyes)], axis=-1)
@@ -112,14 +105,7 @@ class TanhCodec(ActionCodec):
     def soft_sample(self, logits: th.Tensor) -> th.Tensor:
         return th.tanh(logits)
 
-    def act(self, logits: th.Tensor, deterministic: bool) -> tuple[th.Tensor, th.Tensor]:
-        action = th.tanh(logits)
-        if not deterministic and self.noise_std > 0:
-            action = (action + self.noise_std * th.randn_like(action)).clamp(-1.0, 1.0)
-        return action, action
-
-    def act_numpy(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`act` on arrays (see :meth:`CategoricalCodec.act_numpy`)."""
+    def act(self, logits: np.ndarray, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
         action = np.tanh(logits)
         if not deterministic and self.noise_std > 0:
             noise = np.random.standard_normal(action.shape).astype(np.float32)

@@ -11,6 +11,7 @@ from the per-agent spaces, so it is tested on hand-made spaces without a network
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -20,7 +21,7 @@ from gymnasium import spaces
 class AgentLayout:
     """Groups of equal agents and the index arithmetic between agent order and group order.
 
-    The arrays are computed once and cached (the acting hot path reads :attr:`action_perm` every step);
+    The arrays are computed once and cached (the acting hot path reads :attr:`member_of` every step);
     treat them as read-only.
 
     Build it with :meth:`from_spaces`. Agent ``i``'s observation is columns
@@ -107,12 +108,17 @@ class AgentLayout:
         return np.stack([np.arange(self.obs_offsets[a], self.obs_offsets[a + 1]) for a in self.groups[group]])
 
     @cached_property
-    def action_perm(self) -> np.ndarray:
-        """Action columns of the agents side by side in group order -> agent order
-        (``row[..., action_perm]``)."""
-        offsets = self.action_offsets
-        cols = np.concatenate([np.arange(offsets[a], offsets[a + 1]) for a in self.group_order])
-        return np.argsort(cols)
+    def member_of(self) -> list[tuple[int, int]]:
+        """``(group, member)`` of each agent, in agent order: where its row sits in its group's stack."""
+        where = {agent: (g, m) for g, group in enumerate(self.groups) for m, agent in enumerate(group)}
+        return [where[agent] for agent in range(self.n_agents)]
+
+    def per_agent(self, per_group: Sequence[Any]) -> list[Any]:
+        """Group stacks (group ``g``'s shaped ``(members, ...)``, arrays or tensors) -> each agent's row, in
+        agent order: concatenated along the last axis, the agents' actions side by side as the buffer stores
+        them and the critics take them. The one ordering of the torch and the NumPy acting paths and of the
+        update's soft actions."""
+        return [per_group[g][m] for g, m in self.member_of]
 
     @cached_property
     def own_action_mask(self) -> np.ndarray:

@@ -9,8 +9,9 @@ The arrays are views of the parameters' own storage (``Parameter.detach().numpy(
 optimiser step, a soft update or ``load_state_dict`` writes into them and nothing is ever synchronised. The
 views are rebuilt when a parameter's storage moves (a deep copy, a parameter replaced). The arithmetic is
 :class:`~sb3_rmaddpg.common.networks.GroupNet`'s (ReLU/Tanh layers, the LSTM cell with torch's gate order
-``i, f, g, o``, the GRU cell with ``r, z, n``) and the codecs' ``act_numpy``; ``tests/test_predict.py`` and
-``tests/test_numpy_actors.py`` check both paths agree.
+``i, f, g, o``, the GRU cell with ``r, z, n``); only the logits are computed here, and the codecs turn them
+into actions on either path. ``tests/test_predict.py`` and ``tests/test_numpy_actors.py`` check both paths
+agree.
 """
 
 from typing import Any
@@ -19,7 +20,6 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_rmaddpg.common.distributions import CategoricalCodec, TanhCodec
 from sb3_rmaddpg.common.layout import AgentLayout
 from sb3_rmaddpg.common.networks import GroupGRU, GroupLinear, GroupLSTM, GroupNet
 from sb3_rmaddpg.common.type_aliases import RNNState
@@ -82,14 +82,13 @@ class NumpyActors:
         self._layers: list[list[tuple[str, Any]]] = []
 
     @staticmethod
-    def supports(actors: nn.ModuleList, codecs: list[Any]) -> bool:
-        """Whether every layer and codec has a NumPy twin (else the policy acts in torch)."""
-        layers_ok = all(
+    def supports(actors: nn.ModuleList) -> bool:
+        """Whether every layer has a NumPy twin (else the policy's actors run in torch)."""
+        return all(
             isinstance(m, (GroupNet, GroupLinear, nn.Sequential)) or type(m) in (*ACTIVATIONS, *CELLS)
             for actor in actors
             for m in actor.modules()
         )
-        return layers_ok and all(isinstance(codec, (CategoricalCodec, TanhCodec)) for codec in codecs)
 
     def __getstate__(self) -> dict[str, Any]:
         """Copies and pickles rebuild the views from their own parameters."""

@@ -159,7 +159,6 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             "group_agents": layout.group_order,
             "group_obs_columns": np.concatenate([c.ravel() for c in columns]),
             "agent_perm": layout.agent_perm,
-            "action_perm": layout.action_perm,
             "own_action_mask": layout.own_action_mask,
             # A shared critic also sees which agent it values, so per-agent rewards are not averaged away.
             "agent_ids": np.eye(n_agents, dtype=np.float32)[:, : n_agents if self.share_parameters else 0],
@@ -243,14 +242,10 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
             finals.append(final)
         return logits, tuple(th.cat(parts)[self.agent_perm] for parts in zip(*finals))
 
-    def _agent_order(self, per_group: list[th.Tensor]) -> th.Tensor:
-        """Group outputs ``(members, *batch, width)`` -> ``(*batch, sum of widths)`` in agent order."""
-        flat = [g.movedim(0, -2).flatten(-2) for g in per_group]
-        return th.cat(flat, dim=-1)[..., self.action_perm]
-
     def soft_actions(self, logits: list[th.Tensor]) -> th.Tensor:
-        """Differentiable critic encodings of every agent's action, side by side."""
-        return self._agent_order([codec.soft_sample(lg) for codec, lg in zip(self.codecs, logits)])
+        """Differentiable critic encodings of every agent's action, side by side in agent order."""
+        samples = [codec.soft_sample(lg) for codec, lg in zip(self.codecs, logits)]
+        return th.cat(self.layout.per_agent(samples), dim=-1)
 
     def _critic_input(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """Every critic's input ``(n_agents, batch, time, width)``: observations, actions, agent id."""
@@ -373,51 +368,32 @@ class RMADDPGPolicy(MultiAgentRecurrentPolicy):
     ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
         """One step for ``obs`` ``(n_envs, obs_dim)``.
 
-        On CPU it runs in NumPy (:mod:`~sb3_rmaddpg.rmaddpg.numpy_actors`: the same arithmetic at a
-        fraction of torch's per-op cost for one step); elsewhere, or with layers NumPy has no twin for,
-        in torch.
+        On CPU the actors run in NumPy (:mod:`~sb3_rmaddpg.rmaddpg.numpy_actors`: the same arithmetic at a
+        fraction of torch's per-op cost for one step); elsewhere, or with layers NumPy has no twin for, in
+        torch. Either way the codecs turn the logits into actions on arrays, sampling from NumPy's
+        generator, so a seed gives the same actions on every path.
 
         :return: per-agent env actions, the critic encoding of the joint action ``(n_envs, action_dim)``
             and the actors' next state.
         """
-        if obs.device.type == "cpu" and self._numpy_actors() is not None:
-            return self._act_numpy(obs.numpy(), state, deterministic)
-        logits, state = self.actor_logits(obs.unsqueeze(1), state)
-        parts = [codec.act(lg[:, :, 0], deterministic) for codec, lg in zip(self.codecs, logits)]
-        env_actions = self._env_actions([action.cpu().numpy() for action, _ in parts])
-        return env_actions, self._agent_order([encoding for _, encoding in parts]), state
-
-    def _env_actions(self, actions: list[np.ndarray]) -> list[np.ndarray]:
-        """Each group's codec actions ``(members, n_envs, ...)`` in the env's values, one array per agent,
-        in agent order."""
-        env_actions: list[np.ndarray] = [np.empty(0)] * self.joint.n_agents
-        for group, codec, action in zip(self.groups, self.codecs, actions):
-            values = codec.to_env(action)
-            for member, agent in enumerate(group):
-                env_actions[agent] = values[member]
-        return env_actions
+        twin = self._numpy_actors() if obs.device.type == "cpu" else None
+        if twin is not None:
+            logits, arrays = twin.logits(obs.numpy(), as_arrays(state))
+            next_state = tuple(th.from_numpy(part) for part in arrays)
+        else:
+            per_group, next_state = self.actor_logits(obs.unsqueeze(1), state)
+            logits = [lg[:, :, 0].cpu().numpy() for lg in per_group]
+        parts = [codec.act(lg, deterministic) for codec, lg in zip(self.codecs, logits)]
+        env_actions = self.layout.per_agent([codec.to_env(a) for codec, (a, _) in zip(self.codecs, parts)])
+        encoding = np.concatenate(self.layout.per_agent([e for _, e in parts]), axis=-1)
+        return env_actions, th.from_numpy(encoding).to(obs.device), next_state
 
     def _numpy_actors(self) -> NumpyActors | None:
-        """The actors' NumPy twin, built on first use (None when some layer or codec has none)."""
+        """The actors' NumPy twin, built on first use (None when some layer has none)."""
         if "_numpy_twin" not in self.__dict__:
-            supported = NumpyActors.supports(self.actors, self.codecs)
+            supported = NumpyActors.supports(self.actors)
             self._numpy_twin = NumpyActors(self.actors, self.layout) if supported else None
         return self._numpy_twin
-
-    def _act_numpy(
-        self, obs: np.ndarray, state: RNNState, deterministic: bool
-    ) -> tuple[list[np.ndarray], th.Tensor, RNNState]:
-        """:meth:`act` through :class:`NumpyActors`."""
-        logits, next_state = self._numpy_actors().logits(obs, as_arrays(state))  # type: ignore[union-attr]
-        parts = [codec.act_numpy(lg, deterministic) for codec, lg in zip(self.codecs, logits)]
-        # group outputs (members, n_envs, width) side by side, then in agent order, as _agent_order
-        flat = np.concatenate([e.transpose(1, 0, 2).reshape(len(obs), -1) for _, e in parts], axis=1)
-        encoding = th.from_numpy(np.ascontiguousarray(flat[:, self.layout.action_perm]))
-        return (
-            self._env_actions([action for action, _ in parts]),
-            encoding,
-            tuple(th.from_numpy(part) for part in next_state),
-        )
 
 
 class MlpPolicy(RMADDPGPolicy):
