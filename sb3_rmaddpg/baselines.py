@@ -48,7 +48,7 @@ class SharedPolicyVecEnv(VecEnv):
     single-agent envs, index ``copy * n_agents + agent`` (agents in ``possible_agents`` order).
 
     ``seed(s)`` then ``reset()`` starts copy k from the env seeded ``s + k``, as SB3's own VecEnvs and
-    :func:`~sb3_rmaddpg.common.vec_env.make_multiagent_vec_env` do, so a shared policy and a multi-agent
+    :func:`~sb3_rmaddpg.common.env_adapter.make_multiagent_vec_env` do, so a shared policy and a multi-agent
     learner can be evaluated on the same episodes. All agents of a copy end their episode together.
 
     :param make_env: makes one copy of the ParallelEnv
@@ -156,7 +156,7 @@ class SharedPolicyTeam:
 def team_returns(model: Any, env: SharedPolicyVecEnv, deterministic: bool = True) -> np.ndarray:
     """One episode in every copy of ``env``, acted by ``model`` (recurrent or not, SB3's ``predict``), and
     each copy's team return: the mean over its agents of their summed rewards (the multi-agent learners'
-    team reward is the same mean, :class:`~sb3_rmaddpg.common.vec_env.ParallelEnvToGym`).
+    team reward is the same mean, :class:`~sb3_rmaddpg.common.env_adapter.ParallelEnvToGym`).
 
     :return: float ``(n_copies,)``, in copy order
     """

@@ -180,7 +180,7 @@ def test_remembering_teams_beat_the_memoryless_ones_where_the_task_needs_memory(
 
 
 def test_the_remembering_listener_beats_the_memoryless_one():
-    from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
+    from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
 
     def score(team):
         env = make_multiagent_vec_env(

@@ -102,8 +102,9 @@ class RecurrentSequenceBuffer:
         """Number of stored steps per env."""
         return self.buffer_size if self.full else self.pos
 
-    def layout(self) -> dict[str, Any]:
-        """What a saved buffer must share with the one it is loaded into, and its settings and position."""
+    def header(self) -> dict[str, Any]:
+        """The buffer's entries of its file's header: what a saved buffer must share with the one it is
+        loaded into (widths, envs, agents, stored states), its settings and its position."""
         return {
             "n_envs": self.n_envs,
             "n_agents": self.n_agents,

@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sb3_rmaddpg.common.vec_env import metric_keys
+from sb3_rmaddpg.common.env_adapter import metric_keys
 
 
 class EpisodeEnd(NamedTuple):
@@ -27,7 +27,7 @@ class EpisodeEnd(NamedTuple):
 
 
 class EpisodeMetrics:
-    """Running sums of the numeric ``info`` values (:func:`~sb3_rmaddpg.common.vec_env.metric_keys`) of
+    """Running sums of the numeric ``info`` values (:func:`~sb3_rmaddpg.common.env_adapter.metric_keys`) of
     ``n_envs`` envs stepped together, handed back as episode means when an episode ends.
 
     The metrics are the numeric keys of the first info of each :meth:`add`; an env whose info lacks one

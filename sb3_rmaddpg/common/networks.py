@@ -48,9 +48,9 @@ class GroupRNN(nn.Module):
     oneDNN's fused LSTM, and for the GRU ATen's C++ loop over steps), one call per member; shared parameters
     fold all members into one batch.
 
-    The weights keep their stacked layout (``input_proj`` is a :class:`GroupLinear` to the gates,
+    The weights stay stacked (``input_proj`` is a :class:`GroupLinear` to the gates,
     ``weight_hh`` is ``(members, hidden, n_gates * hidden)``); the kernel reads per-member views of them, so
-    saved models and per-member gradient clipping see the same parameters as ever. A subclass gives the
+    saved models and per-member gradient clipping see one stacked parameter per weight. A subclass gives the
     gates, the parts of the state, the kernel call and the elementwise one-step pass.
     """
 
@@ -217,9 +217,10 @@ class GroupNet(nn.Module):
 
     With ``net_arch=[64]`` and ``hidden_size=64`` the recurrent net is the paper's fc64-LSTM64-linear
     and the non-recurrent one its MLP baseline 64-64-linear: the two differ only in the middle layer.
-    The cell is the attribute named by ``rnn_type`` (``lstm`` or ``gru``), so the parameter names of saved
-    LSTM models are those of any LSTM built now. A net without recurrence still carries zero-width states
-    with ``rnn_type``'s parts, so a policy's actors and critics have states of one shape.
+    The cell is the attribute named by ``rnn_type`` (``lstm`` or ``gru``), so an LSTM's parameters keep
+    their ``lstm.`` names whatever other cells exist, and saved LSTM models load. A net without recurrence
+    still carries zero-width states with ``rnn_type``'s parts, so a policy's actors and critics have states
+    of one shape.
     """
 
     def __init__(

@@ -3,7 +3,7 @@
 It subclasses SB3's ``OffPolicyAlgorithm`` (not only ``BaseAlgorithm``) so that ``learn()``,
 ``train_freq``/``gradient_steps``/``learning_starts``, callbacks, the logger, the progress bar and
 ``save``/``load`` are SB3's own code. What it adds is only what a team needs: envs adapted at the
-boundary (:mod:`sb3_rmaddpg.common.vec_env`), a rollout loop that carries and resets the actors' and
+boundary (:mod:`sb3_rmaddpg.common.env_adapter`), a rollout loop that carries and resets the actors' and
 critics' recurrent state per env, a sequence replay buffer and per-episode means of the env's numeric
 ``info`` metrics. Subclasses implement ``train()`` only.
 
@@ -40,6 +40,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg.common import validation
 from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
+from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
 from sb3_rmaddpg.common.learn_plan import (
     TorchThreads,
     announce_plan,
@@ -52,7 +53,6 @@ from sb3_rmaddpg.common.policies import MultiAgentRecurrentPolicy
 from sb3_rmaddpg.common.replay import ReplayConfig
 from sb3_rmaddpg.common.save_util import SaveLoadMixin, load_buffer, owner_header, save_buffer
 from sb3_rmaddpg.common.type_aliases import RNNStates
-from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 
 #: attributes that live only within one run, never saved
 _PER_RUN_STATE = ("_rnn_states", "_episode_metrics", "_agent_returns", "_last_dump_timesteps")

@@ -21,9 +21,9 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
 from sb3_rmaddpg.common import validation
+from sb3_rmaddpg.common.env_adapter import JointSpaces
 from sb3_rmaddpg.common.layout import AgentLayout
 from sb3_rmaddpg.common.type_aliases import RNNState, RNNStates
-from sb3_rmaddpg.common.vec_env import JointSpaces
 
 
 class MultiAgentRecurrentPolicy(BasePolicy):

@@ -14,7 +14,7 @@ with a raw pickle error (or later, in ``learn``). Here a buffer file is a zip (u
 zips) of a JSON header and one ``.npy`` per array, holding rows ``[0, size())`` only:
 
 - ``header.json``: the format and its version, the model's spaces, agents and number of envs, the
-  buffer's layout and settings (capacity, sequence settings, stored state sizes and parts) and its position;
+  buffer's shape and settings (capacity, sequence settings, stored state sizes and parts) and its position;
 - ``<array>.npy``: the per-step arrays, read back without pickle (``allow_pickle=False``).
 
 The zip's CRCs and its directory at the end of the file make a truncated or damaged file fail to load with
@@ -39,7 +39,7 @@ from sb3_rmaddpg.common.buffers import RecurrentSequenceBuffer
 from sb3_rmaddpg.common.utils import write_atomically
 
 FORMAT = "sb3-rmaddpg replay buffer"
-#: Version of the file layout; files of a later version are refused.
+#: Version of the file format; files of a later version are refused.
 VERSION = 1
 HEADER = "header.json"
 PACKAGE_VERSION = (pathlib.Path(__file__).parents[1] / "version.txt").read_text().strip()
@@ -100,7 +100,7 @@ def save_buffer(path: PathOrFile, buffer: RecurrentSequenceBuffer, owner: dict[s
         "version": VERSION,
         "sb3_rmaddpg": PACKAGE_VERSION,
         **owner,
-        **buffer.layout(),
+        **buffer.header(),
     }
     header["arrays"] = list(arrays)
 
@@ -194,7 +194,7 @@ def check_header(name: str, header: dict[str, Any], expected: dict[str, Any]) ->
 def load_buffer(path: PathOrFile, buffer: RecurrentSequenceBuffer, owner: dict[str, Any]) -> None:
     """Check the file's header against ``owner`` (:func:`owner_header`) and the empty ``buffer``, then fill
     ``buffer`` (of its own capacity) with the file's steps."""
-    expected = {**owner, **buffer.layout()}
+    expected = {**owner, **buffer.header()}
     name, archive = _open(path)
     with archive:
         header = _read_header(name, archive)

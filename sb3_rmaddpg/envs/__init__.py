@@ -2,9 +2,9 @@
 budgeted communication and partial-observation wrappers for any PettingZoo env."""
 
 from sb3_rmaddpg.envs.arrival import ArrivalCore
+from sb3_rmaddpg.envs.arrival_vec import ArrivalVecEnv, make_arrival_vec_env
 from sb3_rmaddpg.envs.channel import CommChannel, HideObservation
 from sb3_rmaddpg.envs.gym_arrival import ENV_ID, SimultaneousArrivalEnv, register_envs
-from sb3_rmaddpg.envs.vec_env import ArrivalVecEnv, make_arrival_vec_env
 
 __all__ = [
     "ENV_ID",

@@ -19,7 +19,7 @@ partial observation added to an env" rather than a second implementation of them
 
 The result equals the batched core's observations, rewards and budget arithmetic step for step (tests/
 test_budget.py, against the observations recorded in tests/data/arrival_observations.npz). The batched
-views (:class:`~sb3_rmaddpg.envs.vec_env.ArrivalVecEnv`, the Gymnasium env) keep the core's vectorised
+views (:class:`~sb3_rmaddpg.envs.arrival_vec.ArrivalVecEnv`, the Gymnasium env) keep the core's vectorised
 channel: one NumPy call per step for thousands of envs is what the wrappers' per-agent Python cannot give,
 and that equality test is what keeps the two from drifting apart.
 """

@@ -17,7 +17,7 @@ where a message is the sender's position after its move), so it shows in the obs
 the receiver's own fresh features; the budget field is read after this step's messages.
 
 The combined action stays one space the algorithm trains on (Dict and Tuple spaces are not supported by
-:class:`~sb3_rmaddpg.common.vec_env.JointSpaces`): ``Discrete(n)`` becomes ``MultiDiscrete([n, V])``,
+:class:`~sb3_rmaddpg.common.env_adapter.JointSpaces`): ``Discrete(n)`` becomes ``MultiDiscrete([n, V])``,
 ``MultiDiscrete(nvec)`` becomes ``MultiDiscrete([*nvec, V])``, and a 1-D ``Box(d)`` becomes ``Box(d + 1)``
 whose last entry communicates when > 0 (``Box(d + 1 + k)`` with k symbols: the argmax of the last
 ``1 + k`` entries picks silence or a symbol). ``V`` is 2 (silent, communicate) or ``1 + k``.
@@ -217,7 +217,7 @@ class CommChannel(BaseParallelWrapper):
     :param n_symbols: with no ``message``, each message is one of this many symbols, chosen by the verbal
         action (0 = silent, s = send symbol s - 1) and delivered one-hot
     :param no_message: None for flagged slots, or the value an empty slot holds in every entry instead of a
-        flag (the arrival env's layout: -1.0, a position its agents cannot mistake at the start); a message
+        flag (the arrival env's: -1.0, a position its agents cannot mistake at the start); a message
         whose every entry equals it reads as none in :meth:`delivered`
     :raises ValueError: if an argument or a space is not supported, naming it
     """

@@ -1,7 +1,7 @@
 """Reference teams for the arrival task: rows that any learner's return can be read against. The random team
 is what any learning must beat; the scripted ones what the rewards ask for without memory or messages.
 
-The scripted teams act on batched observations ``(..., n_agents, obs_dim)`` in the layout of
+The scripted teams act on batched observations ``(..., n_agents, obs_dim)`` in the order of
 :meth:`~sb3_rmaddpg.envs.arrival.ArrivalCore.observe` (``[own x, own y, goal x, goal y, one (x, y) slot per
 teammate, budget]``), through the recurrent ``predict`` that SB3's evaluation and
 :func:`~sb3_rmaddpg.common.evaluation.evaluate_metrics` call, and never communicate.

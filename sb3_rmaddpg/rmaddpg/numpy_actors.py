@@ -1,9 +1,9 @@
 """The actors' forward pass for one step, in NumPy on views of the torch weights: the acting hot path on CPU.
 
 Acting is one tiny forward per env step (3 agents, 64-64 nets, one env: a few thousand multiply-adds). torch
-spends ~20x longer dispatching its ~40 small ops (indexing, three batched matmuls, activations, the Gumbel
-sample, one-hot, concatenations, ``no_grad``) than NumPy takes for the same arithmetic, and issue 12's profile
-found it the largest part of the per-step overhead. So on CPU the rollout loop and ``predict`` act here.
+spends many times longer dispatching its small ops (indexing, three batched matmuls, activations,
+concatenations, ``no_grad``) than NumPy takes for the same arithmetic, the largest part of a rollout step's
+overhead when profiled. So on CPU the rollout loop and ``predict`` run the actors here.
 
 The arrays are views of the parameters' own storage (``Parameter.detach().numpy()`` shares memory), so an
 optimiser step, a soft update or ``load_state_dict`` writes into them and nothing is ever synchronised. The

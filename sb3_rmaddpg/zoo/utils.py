@@ -25,7 +25,7 @@ from optuna.trial import TrialState
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg import MADDPG, RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env, make_multiagent_vec_env
-from sb3_rmaddpg.common.vec_env import metric_keys
+from sb3_rmaddpg.common.env_adapter import metric_keys
 from sb3_rmaddpg.envs import ENV_ID
 
 ALGOS: dict[str, type[RecurrentMATD3]] = {
