@@ -39,8 +39,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 from benchmarks.harness.evaluation import paired_returns
 from benchmarks.harness.runner import Run, sweep, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
+from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
-from sb3_rmaddpg.common.vec_env import make_multiagent_vec_env
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
 from sb3_rmaddpg.envs.scripted import GoalSeekers, RandomTeam
 from sb3_rmaddpg.envs.speaker_listener import SpeakerListenerTeam, memory_speaker_listener
