@@ -125,6 +125,12 @@ TASKS = {
         )
         for budget in (0, 1, 5, 100)
     },
+    # Whether the learners that fail experiment a within 200,000 steps get memory from three times the steps.
+    "first-step-600k": Task(
+        "arrival, goal seen in the first step only, three times the steps",
+        {**ARRIVAL, "goal_steps": 1, "comm_budget": 0},
+        600_000,
+    ),
     "speaker-listener": Task(
         "speaker-listener, speaker heard in the first step only", {"max_cycles": 25}, 200_000, pettingzoo=True
     ),
@@ -133,6 +139,7 @@ EXPERIMENTS = {
     "a": ["first-step"],
     "b": ["agent0-b1", "agent0-b0", "agent0-b5", "agent0-b100"],
     "c": ["speaker-listener"],
+    "a-long": ["first-step-600k"],
 }
 
 
