@@ -164,6 +164,7 @@ LEARNERS = {
     "critic": Learner("recurrent critic", policy_kwargs={"recurrent_actor": False}, colour="tab:blue"),
     "rmaddpg": Learner("R-MADDPG", colour="tab:green"),
     "rppo": Learner("RecurrentPPO (shared LSTM)", shared_ppo=True, colour="tab:brown"),
+    "rmaddpg-gru": Learner("R-MADDPG, GRU cells", policy_kwargs={"rnn_type": "gru"}, colour="tab:cyan"),
     # R-MADDPG with λ-return targets: the critic's only way to learn what the goal seen at step 0 is worth
     # is TD error flowing back through its LSTM, which λ-returns shorten.
     "rmaddpg-lambda": Learner(
