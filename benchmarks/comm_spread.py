@@ -41,7 +41,8 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 import sb3_rmaddpg
-from benchmarks.paper.experiments import ARCHITECTURES, write_json
+from benchmarks.harness.runner import write_json
+from benchmarks.paper.experiments import ARCHITECTURES
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.envs.channel import CommChannel, HideObservation, simple_spread_slices

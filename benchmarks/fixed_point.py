@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from benchmarks.paper.evaluation import evaluate_paired, play
+from benchmarks.harness.evaluation import evaluate_paired, play
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.envs.scripted import StraightToGoal, toward_goal
 from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET

@@ -1,6 +1,6 @@
 """The bad-input catalogue: every case is a call that must fail with a given exception whose message names the
 argument (or warn, for the few inputs that may be meant). ``tests/test_bad_input.py`` runs them as tests;
-``benchmarks/bad_input_table.py`` runs the same cases and writes the table of outcomes.
+``bad_input_table.py`` runs the same cases and writes the table of outcomes.
 """
 
 import math

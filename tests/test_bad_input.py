@@ -2,7 +2,7 @@
 training before it reaches the weights or a checkpoint.
 
 The catalogue of bad inputs (with the exception and the message each must give) is in ``bad_inputs.py`` and
-``bad_inputs_use.py``; ``benchmarks/bad_input_table.py`` runs the same cases into a table.
+``bad_inputs_use.py``; ``bad_input_table.py`` runs the same cases into a table.
 """
 
 import re

@@ -19,7 +19,7 @@
   (:mod:`benchmarks.paper.bounds`).
 
 Every run trains in resumable chunks (:mod:`benchmarks.paper.training`) and writes SB3's ``progress.csv``,
-``config.json``, ``model.zip``, the paired evaluation (:mod:`benchmarks.paper.evaluation`) and, last,
+``config.json``, ``model.zip``, the paired evaluation (:mod:`benchmarks.harness.evaluation`) and, last,
 ``result.json``; a second invocation skips the runs whose ``result.json`` exists and resumes the others
 from their last checkpoint. Figures (PNG) and ``results.md`` are drawn
 from the finished runs after every invocation (:mod:`benchmarks.paper.plots`). ``--ray`` trains the runs

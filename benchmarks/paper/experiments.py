@@ -3,7 +3,7 @@
 A run trains one model with SB3's ``learn()`` in resumable chunks (:mod:`benchmarks.paper.training`);
 SB3's CSV logger writes its curve (``rollout/team_dist`` etc. are the algorithm's means over the last 100
 episodes of each episode's per-step mean, the paper's measure), then the paired evaluation
-(:mod:`benchmarks.paper.evaluation`) is added and ``result.json`` is written, atomically and last.
+(:mod:`benchmarks.harness.evaluation`) is added and ``result.json`` is written, atomically and last.
 Runs shared by several experiments (R-MADDPG at 20 messages appears in
 three) live in one directory keyed by their configuration and are trained once.
 
@@ -11,7 +11,6 @@ Runs go to ``<out>/paper/raw/<settings tag>/<configuration>/seed<k>/``: the tag 
 settings, so runs made with other settings never count as finished ones.
 """
 
-import json
 import platform
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
@@ -26,7 +25,6 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStac
 import sb3_rmaddpg
 from benchmarks.paper.authors_bug import inject_observation_shift
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
-from sb3_rmaddpg.common.utils import write_atomically
 from sb3_rmaddpg.rmaddpg.paper import EPISODE_STEPS, PAPER_HYPERPARAMS
 
 MAX_STEPS = EPISODE_STEPS
@@ -110,7 +108,7 @@ class Settings:
     reward: str = "paper"
     #: Episodes between two checkpoints (not in :attr:`tag`: a resumed run ends as an uninterrupted one).
     checkpoint_episodes: int = 320
-    #: Paired evaluation episodes per policy and mode (:mod:`benchmarks.paper.evaluation`).
+    #: Paired evaluation episodes per policy and mode (:mod:`benchmarks.harness.evaluation`).
     eval_episodes: int = 1000
 
     @property
@@ -241,8 +239,8 @@ EXPERIMENTS: dict[str, list[Config]] = {
     "decisive": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")]
     + [Config("maddpg", "full", 20)],
     "n-agents": [Config(arch, "partial", 20, n_agents=n) for n in (3, 4) for arch in ("maddpg", "critic")],
-    # Issue 11: the partial-observation learners retrained with the replayed-history critic (compared with
-    # the committed runs by benchmarks.critic_fix_compare), and the stored action encodings.
+    # The partial-observation learners retrained with the replayed-history critic (results in
+    # benchmarks/results/paper-critic-fix), and the stored action encodings.
     "critic-fix": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")],
     "action-encoding": [
         Config(arch, "partial", 20) for arch in ("critic", "rmaddpg", "critic-soft", "rmaddpg-soft")
@@ -322,11 +320,6 @@ def make_model(spec: RunSpec, settings: Settings, device: str = "auto") -> Recur
         **algorithm_kwargs(spec, settings),
     )
     return inject_observation_shift(model) if spec.authors_bug else model
-
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Write to a temporary file and rename it, so that a reader never sees half a file."""
-    write_atomically(path, (json.dumps(data, indent=2) + "\n").encode())
 
 
 def run_config(spec: RunSpec, settings: Settings) -> dict[str, Any]:

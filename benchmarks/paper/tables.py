@@ -1,7 +1,7 @@
 """The results tables: return first, its paired difference to walking straight, then what makes it up.
 
 Every learner and every reference team is evaluated on the same paired episodes
-(:mod:`benchmarks.paper.evaluation`), so *vs straight* is the mean per-episode difference of the learner's
+(:mod:`benchmarks.harness.evaluation`), so *vs straight* is the mean per-episode difference of the learner's
 greedy return (averaged over its seeds) and the straight team's, with its standard error over episodes;
 *return* is the mean ± std over seeds. *vs MADDPG* asks whether recurrence pays: the difference of a
 recurrent learner's seed-mean greedy return and MADDPG's under the same condition, ± its standard error
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.evaluation import evaluate_paired, summary
 from benchmarks.paper.bounds import LEVELS, RadialModel
-from benchmarks.paper.evaluation import evaluate_paired, summary
 from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
 from sb3_rmaddpg.common.evaluation import paired_difference
 from sb3_rmaddpg.envs.scripted import RandomTeam, StraightToGoal, WaitForTeammate

@@ -28,8 +28,9 @@ import torch as th
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
+from benchmarks.harness.evaluation import evaluate_paired, save_returns, summary
+from benchmarks.harness.runner import write_json
 from benchmarks.paper.authors_bug import inject_observation_shift
-from benchmarks.paper.evaluation import evaluate_paired, save_returns, summary
 from benchmarks.paper.experiments import (
     MAX_STEPS,
     RunSpec,
@@ -37,7 +38,6 @@ from benchmarks.paper.experiments import (
     make_env,
     make_model,
     run_config,
-    write_json,
 )
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.common.utils import write_atomically

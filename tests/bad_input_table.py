@@ -4,8 +4,9 @@ The bad-input table: run every case of the test catalogue (``tests/bad_inputs.py
 whether it is the one the test expects, and whether the call hung (no answer within ``--timeout`` seconds)
 or was silently accepted.
 
-Run from the repository root: ``python -m benchmarks.bad_input_table`` (``--help`` for options). Writes a
-JSON list and a Markdown table, and exits non-zero if any case hung, was accepted, or gave another outcome.
+Run from the repository root: ``python tests/bad_input_table.py`` (``--help`` for options); as a script beside
+the catalogue, it imports the catalogue and ``conftest`` as the tests do. Writes a JSON list and a Markdown
+table, and exits non-zero if any case hung, was accepted, or gave another outcome.
 """
 
 import argparse
@@ -17,10 +18,11 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import bad_inputs
+import bad_inputs_use
 import torch as th
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
-DEFAULT_OUTPUT = Path(__file__).parent / "results" / "bad_inputs.json"
+DEFAULT_OUTPUT = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "bad_inputs.json"
 
 
 class Hang(Exception):
@@ -97,10 +99,6 @@ def main() -> int:
     parser.add_argument("--timeout", type=int, default=60, help="seconds before a case counts as a hang")
     args = parser.parse_args()
     th.set_num_threads(1)
-    sys.path.insert(0, str(TESTS))
-    import bad_inputs
-    import bad_inputs_use
-
     cases = [
         *bad_inputs.ALGORITHM,
         *bad_inputs.POLICY,
