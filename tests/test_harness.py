@@ -3,10 +3,12 @@ evaluates on the paired episodes and reports (the memory study, at a tiny size).
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmarks.harness.archive import ARCHIVE, finished_run, finished_runs, pack
 from benchmarks.harness.evaluation import mean_and_error, paired_returns, versus
 from benchmarks.harness.runner import Run, read_result, sweep
 from sb3_rmaddpg import make_arrival_vec_env
@@ -34,6 +36,44 @@ def test_a_sweep_skips_finished_runs_and_a_failed_run_leaves_no_result(tmp_path)
     assert [runs[2]] == CALLS  # seed 0 was finished, so only seed 2 trained
     result = json.loads((runs[2].directory(tmp_path) / "result.json").read_text())
     assert result["run"] == {"study": "s", "task": "task", "learner": "learner", "seed": 2}
+
+
+def write_run(directory, result, model: bool = True) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "result.json").write_text(json.dumps(result))
+    if model:
+        (directory / "model.zip").write_bytes(b"weights")
+
+
+def test_packed_runs_read_as_directories_and_a_rerun_shadows_its_packed_copy(tmp_path):
+    runs = [Run("s", "task", "learner", seed) for seed in range(3)]
+    study = tmp_path / "s"
+    for run in runs[:2]:
+        write_run(run.directory(tmp_path), {"greedy_return": float(run.seed)})
+    in_flight = runs[2].directory(tmp_path) / "checkpoint"
+    in_flight.mkdir(parents=True)
+    assert pack(study) == 2
+    first = (study / ARCHIVE).read_bytes()
+    assert not (runs[0].directory(tmp_path) / "result.json").exists()
+    assert (runs[0].directory(tmp_path) / "model.zip").read_bytes() == b"weights"  # models stay unpacked
+    assert in_flight.is_dir()  # a run in flight is left to resume
+    assert [read_result(run, tmp_path) for run in runs] == [
+        {"greedy_return": 0.0},
+        {"greedy_return": 1.0},
+        None,
+    ]
+    assert [run.name for run in finished_runs(study, "raw/task/learner/seed*")] == ["seed0", "seed1"]
+
+    (runs[1].directory(tmp_path) / "model.zip").unlink()
+    write_run(runs[1].directory(tmp_path), {"greedy_return": 10.0}, model=False)  # trained again
+    assert read_result(runs[1], tmp_path) == {"greedy_return": 10.0}
+    assert isinstance(finished_run(study, "raw/task/learner/seed1"), Path)
+    assert pack(study) == 1
+    assert read_result(runs[1], tmp_path) == {"greedy_return": 10.0}  # the packed copy was replaced
+    assert not runs[1].directory(tmp_path).exists()  # emptied, so removed
+    write_run(runs[1].directory(tmp_path), {"greedy_return": 1.0}, model=False)
+    pack(study)
+    assert (study / ARCHIVE).read_bytes() == first  # the same runs pack to the same bytes
 
 
 def test_paired_returns_are_per_episode_and_repeatable():

@@ -10,6 +10,7 @@ import pytest
 import supersuit as ss
 import torch as th
 
+from benchmarks.harness.archive import pack
 from benchmarks.paper import training
 from benchmarks.paper.__main__ import main
 from benchmarks.paper.experiments import (
@@ -73,6 +74,16 @@ def test_quick_sweep_writes_results_and_resumes(tmp_path, capsys):
     for config in configs:
         directory = config.run(0).directory(root, QUICK_SETTINGS)
         assert (directory / "result.json").stat().st_mtime_ns == results[config.key]
+
+    # Packed, the runs still count as finished and report the same table; their models stay in place.
+    table = (root / "results.md").read_text()
+    assert pack(root) == len(configs)
+    assert not list((root / "raw").rglob("result.json"))
+    assert (configs[0].run(0).directory(root, QUICK_SETTINGS) / "model.zip").is_file()
+    capsys.readouterr()
+    main(args)
+    assert f"{len(configs)} of {len(configs)} runs already finished; training 0" in capsys.readouterr().out
+    assert (root / "results.md").read_text() == table
 
 
 def test_quick_examples_draw_trajectories(tmp_path):

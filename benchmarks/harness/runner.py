@@ -16,6 +16,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from benchmarks.harness.archive import finished_run
 from sb3_rmaddpg.common.utils import write_atomically
 
 
@@ -39,8 +40,10 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def read_result(run: Run, root: Path) -> dict[str, Any] | None:
-    path = run.directory(root) / "result.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+    """The run's result if it finished, from its directory or packed (:mod:`benchmarks.harness.archive`)."""
+    study = root / run.study
+    finished = finished_run(study, run.directory(root).relative_to(study))
+    return None if finished is None else json.loads((finished / "result.json").read_text())
 
 
 def code_version() -> str | None:

@@ -23,6 +23,7 @@ import torch as th
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStack
 
 import sb3_rmaddpg
+from benchmarks.harness.archive import RunDir, finished_runs
 from benchmarks.paper.authors_bug import inject_observation_shift
 from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
 from sb3_rmaddpg.rmaddpg.paper import EPISODE_STEPS, PAPER_HYPERPARAMS
@@ -202,10 +203,11 @@ class Config:
             self.n_agents,
         )
 
-    def finished(self, root: Path, settings: Settings) -> list[Path]:
-        """Directories of this configuration's finished runs, whatever their seeds."""
+    def finished(self, root: Path, settings: Settings) -> list[RunDir]:
+        """This configuration's finished runs, whatever their seeds, unpacked or packed
+        (:mod:`benchmarks.harness.archive`)."""
         parent = self.run(0).directory(root, settings).parent
-        return sorted(path.parent for path in parent.glob("seed*/result.json"))
+        return finished_runs(root, f"{parent.relative_to(root).as_posix()}/seed*")
 
     @property
     def key(self) -> str:

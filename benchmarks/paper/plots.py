@@ -5,6 +5,7 @@ with a band of one standard deviation, as the paper's figures. Values are costs 
 the paper plots their negatives as rewards.
 """
 
+import io
 import json
 import os
 from collections.abc import Sequence
@@ -75,7 +76,10 @@ def load_results(root: Path, settings: Settings) -> pd.DataFrame:
 def load_curves(root: Path, settings: Settings, configs: Sequence[Config]) -> pd.DataFrame:
     """The curves of the finished runs of ``configs``, in long format with ``config_key`` and ``seed``."""
     frames = [
-        pd.read_csv(directory / "progress.csv", usecols=lambda column: column in CURVE_COLUMNS)
+        pd.read_csv(
+            io.StringIO((directory / "progress.csv").read_text()),
+            usecols=lambda column: column in CURVE_COLUMNS,
+        )
         .rename(columns=CURVE_COLUMNS)
         .assign(config_key=config.key, seed=directory.name)
         for config in configs

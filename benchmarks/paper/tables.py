@@ -13,12 +13,14 @@ as ``-100 x`` per-step cost.
 """
 
 import dataclasses
+import io
 import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from benchmarks.harness.archive import RunDir
 from benchmarks.harness.evaluation import evaluate_paired, summary
 from benchmarks.paper.bounds import LEVELS, RadialModel
 from benchmarks.paper.experiments import Config, RunSpec, Settings, make_env
@@ -115,13 +117,15 @@ def seed_difference(runs: pd.DataFrame, peer: pd.DataFrame) -> str:
 
 
 def learner_row(
-    config: Config, runs: pd.DataFrame, peer: pd.DataFrame, directories: list[Path], straight: np.ndarray
+    config: Config, runs: pd.DataFrame, peer: pd.DataFrame, directories: list[RunDir], straight: np.ndarray
 ) -> str:
     """One configuration's row; ``peer`` holds the MADDPG runs it is compared with (itself for MADDPG)."""
     if not len(runs):
         return f"| {config_name(config)} | 0 | not run ||||||||||"
     returns = [
-        np.load(d / "eval-returns.npz")["greedy"] for d in directories if (d / "eval-returns.npz").is_file()
+        np.load(io.BytesIO((d / "eval-returns.npz").read_bytes()))["greedy"]
+        for d in directories
+        if (d / "eval-returns.npz").is_file()
     ]
     paired = "-"
     if returns and len(returns[0]) == len(straight):

@@ -28,6 +28,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
+from benchmarks.harness.archive import finished_run
 from benchmarks.harness.evaluation import evaluate_paired, save_returns, summary
 from benchmarks.harness.runner import write_json
 from benchmarks.paper.authors_bug import inject_observation_shift
@@ -218,8 +219,11 @@ def finish_run(
 
 def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
     """A run is finished once its ``result.json`` of the current format, written last, exists."""
-    path = spec.directory(root, settings) / "result.json"
-    return path.is_file() and json.loads(path.read_text()).get("result_format") == RESULT_FORMAT
+    run = finished_run(root, spec.directory(root, settings).relative_to(root))
+    return (
+        run is not None
+        and json.loads((run / "result.json").read_text()).get("result_format") == RESULT_FORMAT
+    )
 
 
 class Progress:
