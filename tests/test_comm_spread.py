@@ -1,44 +1,46 @@
-"""The simple_spread communication benchmark end to end on a tiny budget: runs on the wrapped env, their
-results on the fixed evaluation episodes, and the report (table and figures) from what finished."""
+"""The simple_spread communication study end to end on a tiny budget: runs on the wrapped env through the
+harness, their results on the fixed evaluation episodes, and the report (table and figures) from what
+finished."""
 
 import json
 
-import pandas as pd
-
-from benchmarks import comm_spread
-from benchmarks.comm_spread import COMM_BUDGET, EVAL_EPISODES, Settings, report, run_dir, train_run
+from benchmarks.harness.runner import read_result
+from benchmarks.studies import comm_spread
+from benchmarks.studies.comm_spread import COMM_BUDGET, EVAL_EPISODES, STUDY, Settings, Task
 
 TINY_SETTINGS = Settings(timesteps=300, n_envs=2, batch_size=4, learning_starts=150)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def test_runs_and_report(tmp_path):
-    runs = [("hidden", "maddpg-fs4"), ("channel", "rmaddpg")]
-    for condition, arch in runs:
-        result = train_run(condition, arch, 0, TINY_SETTINGS, tmp_path)
-        directory = run_dir(tmp_path, TINY_SETTINGS, condition, arch, 0)
-        assert json.loads((directory / "result.json").read_text()) == result
+def test_runs_and_report(tmp_path, monkeypatch):
+    tiny = {condition: Task(condition, TINY_SETTINGS) for condition in comm_spread.CONDITIONS}
+    monkeypatch.setattr(comm_spread, "TASKS", {**comm_spread.TASKS, **tiny})
+    trained = [("hidden", "maddpg-fs4"), ("channel", "rmaddpg")]
+    for task, learner in trained:
+        STUDY.main(["run", "--tasks", task, "--learners", learner, "--seeds", "1", "--out", str(tmp_path)])
+    root = tmp_path / "comm_spread"
+    for task, learner in trained:
+        (run,) = STUDY.runs([task], [learner], 1)
+        result = read_result(run, tmp_path)
+        assert json.loads((run.directory(tmp_path) / "config.json").read_text())["arch"] == learner
         assert result["timesteps"] == TINY_SETTINGS.timesteps and result["n_updates"] > 0
-        assert len(result["eval_returns"]) == EVAL_EPISODES and result["eval_return"] < 0.0
-        if condition == "channel":
+        assert len(result["greedy_returns"]) == EVAL_EPISODES and result["greedy_return"] < 0.0
+        if task == "channel":
             # Greedy teams spend at most the team's budget per episode.
-            assert 0.0 <= result["eval_messages"] <= COMM_BUDGET
+            assert 0.0 <= result["greedy_messages"] <= COMM_BUDGET
         else:
-            assert "eval_messages" not in result
-    report(TINY_SETTINGS, tmp_path)
-    results = pd.read_csv(tmp_path / "results.csv")
-    assert sorted(zip(results["condition"], results["arch"])) == sorted(runs)
-    text = (tmp_path / "REPORT.md").read_text()
+            assert "greedy_messages" not in result
+    text = (root / "REPORT.md").read_text()
     assert "from 2 finished runs" in text and "| R-MADDPG | - |" in text
     assert "| MADDPG, 4 stacked frames |" in text and "| random team |" in text
     for figure in ("curves.png", "returns.png"):
-        assert (tmp_path / figure).read_bytes()[:8] == PNG_MAGIC
-    # A run cut short (no result.json yet) is left out of the report, its curve too, and trained again.
-    unfinished = run_dir(tmp_path, TINY_SETTINGS, "channel", "maddpg", 0)
-    unfinished.mkdir(parents=True)
-    finished = run_dir(tmp_path, TINY_SETTINGS, "channel", "rmaddpg", 0)
-    config = json.loads((finished / "config.json").read_text())
-    (unfinished / "config.json").write_text(json.dumps({**config, "arch": "maddpg"}))
-    (unfinished / "progress.csv").write_bytes((finished / "progress.csv").read_bytes())
-    assert len(comm_spread.load_results(tmp_path, TINY_SETTINGS)) == 2
-    assert set(comm_spread.load_curves(tmp_path, TINY_SETTINGS)["arch"]) == {"maddpg-fs4", "rmaddpg"}
+        assert (root / figure).read_bytes()[:8] == PNG_MAGIC
+    # A run cut short (no result.json yet) is left out of the report, its curve too.
+    (unfinished,) = STUDY.runs(["channel"], ["maddpg"], 1)
+    finished = STUDY.runs(["channel"], ["rmaddpg"], 1)[0].directory(tmp_path)
+    unfinished.directory(tmp_path).mkdir(parents=True)
+    for name in ("config.json", "progress.csv"):
+        (unfinished.directory(tmp_path) / name).write_bytes((finished / name).read_bytes())
+    results, curves = comm_spread.load_runs(root)
+    assert sorted(zip(results["condition"], results["arch"])) == sorted(trained)
+    assert set(curves["arch"]) == {"maddpg-fs4", "rmaddpg"}

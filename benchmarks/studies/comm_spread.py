@@ -13,22 +13,22 @@ stacked frames (SB3's ``VecFrameStack``), R-MADDPG, and the recurrent critic onl
 torch thread, then its greedy policy plays the same fixed evaluation episodes (env seeds from
 ``EVAL_SEED_OFFSET``) as every other run, and a random team plays them too for scale.
 
-A run's ``result.json`` is written last and atomically, so a killed sweep resumes where it stopped::
+Runs on the harness (:mod:`benchmarks.harness`), so a killed sweep resumes where it stopped::
 
-    nice -n 10 python -m benchmarks.comm_spread --jobs 8     # train what is missing, then report
-    python -m benchmarks.comm_spread --report                # redraw from what is there
+    nice -n 10 python -m benchmarks.studies.comm_spread run --jobs 2    # train what is missing, then report
+    python -m benchmarks.studies.comm_spread report                     # redraw from the finished runs
 
-Results go to ``benchmarks/results/comm_spread/``: ``raw/<run>/seed<k>/`` per run, ``results.csv``,
-``curves.png``, ``returns.png`` and ``REPORT.md`` (included in the docs' results).
+Tasks are the two conditions at 24,000 steps (``hidden``, ``channel``: what the report shows) and the
+earlier 12,000-step runs (``hidden-t12000``, ``channel-t12000``). Results go to
+``benchmarks/results/comm_spread/``: the runs (packed in ``raw.zip``), ``curves.png``, ``returns.png`` and
+``REPORT.md`` (included in the docs' results).
 """
 
-import argparse
+import io
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import partial
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,9 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 import sb3_rmaddpg
-from benchmarks.harness.runner import write_json
+from benchmarks.harness.archive import finished_runs
+from benchmarks.harness.cli import Study
+from benchmarks.harness.runner import Run, write_json
 from benchmarks.paper.experiments import ARCHITECTURES
 from sb3_rmaddpg import RecurrentMADDPG, make_multiagent_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
@@ -49,7 +51,6 @@ from sb3_rmaddpg.envs.channel import CommChannel, HideObservation, simple_spread
 from sb3_rmaddpg.envs.scripted import RandomTeam
 from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
-OUT = Path("benchmarks/results/comm_spread")
 N_AGENTS = 2
 MAX_CYCLES = 25
 COMM_BUDGET = 10
@@ -70,9 +71,21 @@ class Settings:
     train_freq: int = MAX_CYCLES
     gradient_steps: int = 4
 
-    @property
-    def tag(self) -> str:
-        return f"t{self.timesteps}-n{self.n_envs}-bs{self.batch_size}-g{self.gradient_steps}"
+
+@dataclass(frozen=True)
+class Task:
+    """A condition trained with some settings."""
+
+    condition: str
+    settings: Settings = field(default_factory=Settings)
+
+
+TASKS = {
+    **{condition: Task(condition) for condition in CONDITIONS},
+    **{f"{condition}-t12000": Task(condition, Settings(timesteps=12_000)) for condition in CONDITIONS},
+}
+#: What the report shows.
+REPORTED = CONDITIONS
 
 
 def make_spread(channel: bool, render_mode: str | None = None) -> CommChannel | HideObservation:
@@ -89,34 +102,30 @@ def make_env(condition: str, arch: str, n_envs: int, seed: int) -> VecEnv:
     return VecFrameStack(env, stack) if stack > 1 else env
 
 
-def run_dir(root: Path, settings: Settings, condition: str, arch: str, seed: int) -> Path:
-    return root / "raw" / settings.tag / f"{condition}-{arch}" / f"seed{seed}"
-
-
 def evaluate(model: Any, condition: str, arch: str) -> dict[str, float | list[float]]:
     """Greedy returns (mean over agents, summed over the episode) on the fixed evaluation episodes."""
     env = make_env(condition, arch, 10, seed=EVAL_SEED_OFFSET)
     metrics = evaluate_metrics(model, env, n_eval_episodes=EVAL_EPISODES, deterministic=True)
     result: dict[str, float | list[float]] = {
-        "eval_return": float(metrics["reward"].mean()),
-        "eval_returns": metrics["reward"].tolist(),
+        "greedy_return": float(metrics["reward"].mean()),
+        "greedy_returns": metrics["reward"].tolist(),
     }
     if "messages_sent_last" in metrics:
-        result["eval_messages"] = float(metrics["messages_sent_last"].mean())
+        result["greedy_messages"] = float(metrics["messages_sent_last"].mean())
     return result
 
 
-def train_run(condition: str, arch: str, seed: int, settings: Settings, root: Path) -> dict[str, Any]:
-    """Train, evaluate and write one run; ``result.json`` last."""
+def train(run: Run, directory: Path) -> dict[str, Any]:
+    """Train and evaluate one run (its curve in ``progress.csv``, its settings in ``config.json`` first)."""
     th.set_num_threads(1)
-    directory = run_dir(root, settings, condition, arch, seed)
+    condition, arch, settings = TASKS[run.task].condition, run.learner, TASKS[run.task].settings
     directory.mkdir(parents=True, exist_ok=True)
     spec = ARCHITECTURES[arch]
     config = {
         "condition": condition,
         "arch": arch,
         "label": spec.label,
-        "seed": seed,
+        "seed": run.seed,
         "policy": spec.policy,
         "policy_kwargs": spec.policy_kwargs,
         "frame_stack": spec.frame_stack,
@@ -129,32 +138,29 @@ def train_run(condition: str, arch: str, seed: int, settings: Settings, root: Pa
         "versions": {"sb3_rmaddpg": sb3_rmaddpg.__version__, "torch": th.__version__},
     }
     write_json(directory / "config.json", config)
-    start, cpu = time.perf_counter(), time.process_time()
+    cpu = time.process_time()
     kwargs = asdict(settings)
     timesteps = kwargs.pop("timesteps")
     kwargs.pop("n_envs")
     model = RecurrentMADDPG(
         spec.policy,
-        make_env(condition, arch, settings.n_envs, seed),
+        make_env(condition, arch, settings.n_envs, run.seed),
         policy_kwargs=spec.policy_kwargs,
-        seed=seed,
+        seed=run.seed,
         buffer_size=timesteps,
         **kwargs,
     )
     model.set_logger(configure(str(directory), ["csv"]))
     model.learn(timesteps, log_interval=settings.n_envs * 4)
     model.logger.close()
-    result = {
+    return {
         **config,
         "timesteps": model.num_timesteps,
         "n_updates": model._n_updates,
         "train_return": float(np.mean([info["r"] for info in model.ep_info_buffer])),
         **evaluate(model, condition, arch),
         "train_cpu_s": time.process_time() - cpu,
-        "wall_clock_s": time.perf_counter() - start,
     }
-    write_json(directory / "result.json", result)
-    return result
 
 
 def random_return(root: Path) -> float:
@@ -167,43 +173,19 @@ def random_return(root: Path) -> float:
     return json.loads(path.read_text())["eval_return"]
 
 
-def sweep(settings: Settings, root: Path, seeds: int, jobs: int) -> None:
-    """Every missing run, seed by seed (a cut-short sweep holds whole comparisons of its first seeds)."""
-    todo = [
-        (condition, arch, seed)
-        for seed in range(seeds)
-        for condition in CONDITIONS
-        for arch in ARCHS
-        if not (run_dir(root, settings, condition, arch, seed) / "result.json").is_file()
+def load_runs(root: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The finished runs of the reported tasks: one row per run, and their curves in long format."""
+    runs = [run for task in sorted(REPORTED) for run in finished_runs(root, f"raw/{task}/*/seed*")]
+    results = [json.loads((run / "result.json").read_text()) for run in runs]
+    curves = [
+        pd.read_csv(io.StringIO((run / "progress.csv").read_text()))[
+            ["time/total_timesteps", "rollout/ep_rew_mean"]
+        ]
+        .dropna()
+        .assign(condition=result["condition"], arch=result["arch"], seed=result["seed"])
+        for run, result in zip(runs, results)
     ]
-    print(f"{len(todo)} runs to train", flush=True)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(train_run, *run, settings, root): run for run in todo}
-        for future in as_completed(futures):
-            result = future.result()
-            print(
-                f"done {futures[future]}: greedy return {result['eval_return']:.1f} "
-                f"({result['wall_clock_s']:.0f} s)",
-                flush=True,
-            )
-
-
-def load_results(root: Path, settings: Settings) -> pd.DataFrame:
-    rows = [
-        json.loads(p.read_text()) for p in sorted((root / "raw" / settings.tag).glob("*/seed*/result.json"))
-    ]
-    return pd.DataFrame(rows)
-
-
-def load_curves(root: Path, settings: Settings) -> pd.DataFrame:
-    frames = []
-    for path in sorted((root / "raw" / settings.tag).glob("*/seed*/progress.csv")):
-        if not (path.parent / "result.json").is_file():
-            continue
-        config = json.loads((path.parent / "config.json").read_text())
-        curve = pd.read_csv(path)[["time/total_timesteps", "rollout/ep_rew_mean"]].dropna()
-        frames.append(curve.assign(condition=config["condition"], arch=config["arch"], seed=config["seed"]))
-    return pd.concat(frames) if frames else pd.DataFrame()
+    return pd.DataFrame(results), pd.concat(curves) if curves else pd.DataFrame()
 
 
 def select(frame: pd.DataFrame, arch: str, condition: str) -> pd.DataFrame:
@@ -219,10 +201,10 @@ def results_table(results: pd.DataFrame, random: float) -> str:
     for arch in ARCHS:
         cells, means = [], {}
         for condition in CONDITIONS:
-            values = select(results, arch, condition)["eval_return"]
+            values = select(results, arch, condition)["greedy_return"]
             means[condition] = values.mean()
             cells.append(f"{values.mean():.1f} ± {values.std(ddof=0):.1f}" if len(values) else "-")
-        messages = select(results, arch, "channel").get("eval_messages")
+        messages = select(results, arch, "channel").get("greedy_messages")
         n_seeds = results[results["arch"] == arch].groupby("condition").size().to_dict()
         gain = means["channel"] - means["hidden"]
         sent = messages.mean() if messages is not None and len(messages) else float("nan")
@@ -246,8 +228,8 @@ def comparison_table(results: pd.DataFrame) -> str:
     """Markdown: each learner against MADDPG, and the channel against none, with 2 standard errors."""
     lines = ["| learner | vs MADDPG, hidden | vs MADDPG, channel | channel vs hidden |", "|---|---|---|---|"]
     for arch in ARCHS:
-        returns = {c: select(results, arch, c)["eval_return"] for c in CONDITIONS}
-        maddpg = {c: select(results, "maddpg", c)["eval_return"] for c in CONDITIONS}
+        returns = {c: select(results, arch, c)["greedy_return"] for c in CONDITIONS}
+        maddpg = {c: select(results, "maddpg", c)["greedy_return"] for c in CONDITIONS}
         against = [difference(returns[c], maddpg[c]) if arch != "maddpg" else "" for c in CONDITIONS]
         lines.append(
             f"| {ARCHITECTURES[arch].label} | {against[0]} | {against[1]} | "
@@ -288,7 +270,7 @@ def plot(results: pd.DataFrame, curves: pd.DataFrame, root: Path, random: float)
     fig, ax = plt.subplots(figsize=(7, 4))
     for k, arch in enumerate(ARCHS):
         for j, condition in enumerate(CONDITIONS):
-            values = select(results, arch, condition)["eval_return"]
+            values = select(results, arch, condition)["greedy_return"]
             x = k + 0.2 * (2 * j - 1)
             ax.scatter(
                 np.full(len(values), x), values, color=ARCHITECTURES[arch].colour, marker="os"[j], alpha=0.7
@@ -305,23 +287,22 @@ def plot(results: pd.DataFrame, curves: pd.DataFrame, root: Path, random: float)
     plt.close(fig)
 
 
-def report(settings: Settings, root: Path) -> None:
-    """results.csv, the figures and REPORT.md from the finished runs."""
-    results, curves = load_results(root, settings), load_curves(root, settings)
+def report(root: Path) -> None:
+    """The figures and REPORT.md from the finished runs of the reported tasks."""
+    results, curves = load_runs(root)
     if results.empty:
         print("no finished runs yet")
         return
-    results.drop(columns=["eval_returns"]).to_csv(root / "results.csv", index=False)
     random = random_return(root)
     plot(results, curves, root, random)
     table = results_table(results, random)
     cpu, wall = results["train_cpu_s"].median(), results["wall_clock_s"].median()
     (root / "REPORT.md").write_text(
-        f"Generated by `python -m benchmarks.comm_spread` from {len(results)} finished runs "
+        f"Generated by `python -m benchmarks.studies.comm_spread` from {len(results)} finished runs "
         f"(median per run: {wall / 60:.1f} minutes of wall clock, {cpu / 60:.1f} of CPU).\n\n"
         f"simple_spread_v4 with N={N_AGENTS}, max_cycles={MAX_CYCLES}; teammates hidden; the channel allows "
         f"{COMM_BUDGET} messages per episode for the team, each the sender's position. Settings: "
-        f"`{json.dumps(asdict(settings))}`.\n\n"
+        f"`{json.dumps(asdict(TASKS[REPORTED[0]].settings))}`.\n\n"
         f"Greedy return (the agents' mean reward summed over the episode; higher is better) on "
         f"{EVAL_EPISODES} fixed episodes, mean ± std over seeds:\n\n{table}\n\n"
         "Differences of seed means, ± two standard errors (an interval that excludes 0 is a difference "
@@ -331,22 +312,7 @@ def report(settings: Settings, root: Path) -> None:
     print(table)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.comm_spread", description=__doc__.split("\n")[0]
-    )
-    parser.add_argument("--seeds", type=int, default=4, help="seeds 0..N-1 of every learner and condition")
-    parser.add_argument("--timesteps", type=int, default=Settings.timesteps, help="training steps per run")
-    parser.add_argument("--jobs", type=int, default=1, help="runs trained in parallel processes")
-    parser.add_argument("--out", type=Path, default=OUT, help="where results go")
-    parser.add_argument("--report", action="store_true", help="only redraw from the finished runs")
-    args = parser.parse_args(argv)
-    settings = Settings(timesteps=args.timesteps)
-    args.out.mkdir(parents=True, exist_ok=True)
-    if not args.report:
-        sweep(settings, args.out, args.seeds, args.jobs)
-    report(settings, args.out)
-
+STUDY = Study("comm_spread", __doc__.split("\n")[0], list(TASKS), ARCHS, train, report, REPORTED)
 
 if __name__ == "__main__":
-    main()
+    STUDY.main()
