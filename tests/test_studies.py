@@ -1,0 +1,35 @@
+"""The studies on the harness at a tiny size: each trains its grid through the shared command line, writes
+one result per run and reports from the finished runs."""
+
+import pytest
+
+from benchmarks.harness.runner import read_result
+from benchmarks.studies import action_encoding, fixed_point
+
+
+def test_action_encoding_trains_both_encodings_and_pairs_them_by_seed(tmp_path, monkeypatch):
+    monkeypatch.setattr(action_encoding, "STEPS", 1_700)  # one batch of episodes, then updates
+    monkeypatch.setattr(action_encoding, "EVAL_EPISODES", 2)
+    action_encoding.STUDY.main(["run", "--seeds", "1", "--out", str(tmp_path)])
+    for run in action_encoding.STUDY.runs(["simple_spread"], action_encoding.ENCODINGS, 1):
+        result = read_result(run, tmp_path)
+        assert result["steps"] == 1_700 and result["train_return"] < 0.0 and result["greedy_return"] < 0.0
+    table = (tmp_path / "action_encoding" / "results.md").read_text()
+    assert "| greedy (20 fixed episodes) |" in table and table.rstrip().endswith("| 1 |")
+
+
+def test_fixed_point_compares_each_setting_with_straight_and_with_maddpg(tmp_path, monkeypatch):
+    tiny = fixed_point.Probe(episodes=24, warm=4, n_envs=4, batch=8, eval=20, clone_iterations=20)
+    monkeypatch.setattr(fixed_point, "PROBE", tiny)
+    args = ["run", "--learners", "maddpg", "td3", "--seeds", "1", "--out", str(tmp_path)]
+    fixed_point.STUDY.main(args)
+    (maddpg, td3) = fixed_point.STUDY.runs(["arrival"], ["maddpg", "td3"], 1)
+    result = read_result(td3, tmp_path)
+    assert result["model"]["n_critics"] == 2 and result["model"]["policy_delay"] == 2
+    assert result["updates"] > tiny.warm and len(result["greedy_returns"]) == tiny.eval
+    assert read_result(maddpg, tmp_path)["model"]["n_critics"] == 1
+    table = (tmp_path / "fixed_point" / "results.md").read_text()
+    assert "| maddpg | 1 |" in table and "| td3 | 1 |" in table
+    vs_maddpg = table.split("| td3 | 1 |")[1].split("|")[2]
+    difference = sum(result["greedy_returns"]) / tiny.eval - read_result(maddpg, tmp_path)["greedy_return"]
+    assert float(vs_maddpg.split("±")[0]) == pytest.approx(difference, abs=0.006)
