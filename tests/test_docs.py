@@ -1,6 +1,6 @@
 """The documentation builds without a warning, and its tutorials run as written.
 
-**Build.** ``sphinx-build -W`` (warnings are errors) into a temporary folder, as the README tells
+**Build.** ``sphinx-build -W`` (warnings are errors) into a temporary folder, as CONTRIBUTING.md tells
 contributors to run it.
 
 **Tutorials.** Every ``.. code-block:: python`` on a page of ``docs/guide/`` runs, in page order, in one
