@@ -39,16 +39,20 @@ from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
 @dataclass(frozen=True)
 class Probe:
-    """The probe's sizes."""
+    """The probe's sizes.
 
-    #: Training episodes in all.
+    :param episodes: training episodes in all
+    :param warm: first updates with the actors frozen
+    :param n_envs: envs stepped together; one update per episode collected
+    :param batch: episodes per update, and episodes collected before the first
+    :param eval: paired evaluation episodes
+    :param clone_iterations: behaviour-cloning steps before training
+    """
+
     episodes: int = 2400
-    #: First updates with the actors frozen.
     warm: int = 800
     n_envs: int = 16
-    #: Episodes per update; also learning_starts in episodes.
     batch: int = 64
-    #: Paired evaluation episodes.
     eval: int = 300
     clone_iterations: int = 1500
 
