@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from benchmarks.harness.archive import ARCHIVE, finished_run, finished_runs, pack
+from benchmarks.harness.cli import Study
 from benchmarks.harness.evaluation import mean_and_error, paired_returns, versus
 from benchmarks.harness.runner import Run, read_result, sweep
 from sb3_rmaddpg import make_arrival_vec_env
@@ -74,6 +75,19 @@ def test_packed_runs_read_as_directories_and_a_rerun_shadows_its_packed_copy(tmp
     write_run(runs[1].directory(tmp_path), {"greedy_return": 1.0}, model=False)
     pack(study)
     assert (study / ARCHIVE).read_bytes() == first  # the same runs pack to the same bytes
+
+
+def test_a_study_command_trains_its_grid_seed_by_seed_then_reports(tmp_path, capsys):
+    reported = []
+    study = Study("s", "a study", ["task", "other"], ["learner"], fake_train, reported.append, ["task"], 4)
+    CALLS.clear()
+    study.main(["run", "--seeds", "1", "--out", str(tmp_path)])
+    assert [Run("s", "task", "learner", 0)] == CALLS and reported == [tmp_path / "s"]
+    study.main(["report", "--out", str(tmp_path)])
+    assert [Run("s", "task", "learner", 0)] == CALLS and reported == [tmp_path / "s"] * 2  # nothing trained
+    with pytest.raises(SystemExit):
+        study.main(["run", "--seeds", "0"])
+    assert "argument --seeds: 0; expected an integer >= 1" in capsys.readouterr().err
 
 
 def test_paired_returns_are_per_episode_and_repeatable():
