@@ -121,7 +121,7 @@ def test_the_memory_study_trains_evaluates_and_reports(tmp_path, monkeypatch):
     monkeypatch.setattr(
         memory, "MADDPG_KWARGS", {**memory.MADDPG_KWARGS, "learning_starts": 320, "batch_size": 4}
     )
-    memory.main(
+    memory.MEMORY.main(
         [
             "run",
             "--tasks",
@@ -139,7 +139,7 @@ def test_the_memory_study_trains_evaluates_and_reports(tmp_path, monkeypatch):
         result = read_result(Run("memory", "first-step", learner, 0), tmp_path)
         assert len(result["curve"]) == 2 and result["curve"][-1]["steps"] == 3_200
         assert len(np.load(Run("memory", "first-step", learner, 0).directory(tmp_path) / "returns.npy")) == 8
-    report(tmp_path, ["a"], seeds=1)
+    report(tmp_path / "memory")
     page = (tmp_path / "memory" / "results.md").read_text()
     assert "| R-MADDPG |" in page and "*remembering team*" in page
     assert (tmp_path / "memory" / "first-step.png").stat().st_size > 0

@@ -2,8 +2,8 @@
 learners x seeds) and reports; ``report`` only reports, from the finished runs (packed or not)."""
 
 import argparse
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,9 @@ class Study:
     :param train: ``(run, directory) -> result`` of one run (module-level, so that processes can pickle it)
     :param report: writes the study's tables and figures from the finished runs under ``root / name``
     :param default_tasks: the tasks a plain ``run`` trains (default: all)
+    :param seeds: the seeds a plain ``run`` trains
+    :param default_learners: the learners a plain ``run`` trains (default: all)
+    :param commands: the study's own commands beside ``run`` and ``report``, ``name -> f(parsed arguments)``
     """
 
     name: str
@@ -30,6 +33,8 @@ class Study:
     report: Callable[[Path], None]
     default_tasks: Sequence[str] = ()
     seeds: int = 4
+    default_learners: Sequence[str] = ()
+    commands: Mapping[str, Callable[[argparse.Namespace], None]] = field(default_factory=dict)
 
     def runs(self, tasks: Sequence[str], learners: Sequence[str], seeds: int) -> list[Run]:
         """Seed by seed, so that a sweep cut short holds complete comparisons over its first seeds."""
@@ -45,12 +50,19 @@ class Study:
             prog=f"python -m benchmarks.studies.{self.name}", description=self.description
         )
         parser.add_argument(
-            "command", choices=["run", "report"], help="run: train what is missing, then report"
+            "command",
+            choices=["run", "report", *self.commands],
+            help="run: train what is missing, then report",
         )
         parser.add_argument(
             "--tasks", nargs="+", choices=list(self.tasks), default=list(self.default_tasks or self.tasks)
         )
-        parser.add_argument("--learners", nargs="+", choices=list(self.learners), default=list(self.learners))
+        parser.add_argument(
+            "--learners",
+            nargs="+",
+            choices=list(self.learners),
+            default=list(self.default_learners or self.learners),
+        )
         parser.add_argument(
             "--seeds", type=int, default=self.seeds, help="seeds 0..N-1 of every task and learner"
         )
@@ -60,6 +72,9 @@ class Study:
         for name in ("seeds", "jobs"):
             if getattr(args, name) < 1:
                 parser.error(f"argument --{name}: {getattr(args, name)}; expected an integer >= 1")
+        if args.command in self.commands:
+            self.commands[args.command](args)
+            return
         if args.command == "run":
             sweep(self.runs(args.tasks, args.learners, args.seeds), self.train, args.out, args.jobs)
         self.report(args.out / self.name)

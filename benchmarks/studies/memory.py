@@ -1,6 +1,7 @@
 """Where memory must pay: tasks that need memory by construction, every learner, and the verdict.
 
-``python -m benchmarks.studies.memory run --experiments a b --seeds 4 --jobs 2`` trains the unfinished runs;
+``python -m benchmarks.studies.memory run --seeds 4 --jobs 2`` trains the unfinished runs (``--tasks``,
+``--learners`` to choose);
 ``python -m benchmarks.studies.memory report`` evaluates the reference teams and writes the tables
 (``results.md``, ``summary.json``) and figures from the finished runs, under ``benchmarks/results/memory/``;
 ``python -m benchmarks.studies.memory diagnose`` explains RecurrentPPO's scores from its saved models
@@ -36,8 +37,9 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
+from benchmarks.harness.cli import Study
 from benchmarks.harness.evaluation import paired_returns
-from benchmarks.harness.runner import Run, sweep, write_json
+from benchmarks.harness.runner import Run, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
 from sb3_rmaddpg.common.evaluation import evaluate_metrics
@@ -47,7 +49,6 @@ from sb3_rmaddpg.envs.speaker_listener import SpeakerListenerTeam, memory_speake
 from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
 STUDY = "memory"
-ROOT = Path("benchmarks/results")
 #: Greedy evaluation episodes of the final models and the references (paired, fixed seeds).
 EVAL_EPISODES = 500
 #: Episodes of each point of a learning curve (the first of the fixed episodes).
@@ -320,37 +321,30 @@ def reference_returns(task_name: str, root: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def runs_of(tasks: list[str], learners: list[str], seeds: int) -> list[Run]:
-    """Seed by seed, so that a sweep cut short holds complete comparisons over its first seeds."""
-    return [
-        Run(STUDY, task, learner, seed) for seed in range(seeds) for task in tasks for learner in learners
-    ]
+def report(out: Path) -> None:
+    """:func:`benchmarks.studies.memory_report.report`, imported here because that module imports this one."""
+    from benchmarks.studies.memory_report import report as write_report
+
+    write_report(out)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.studies.memory", description=__doc__.split("\n")[0]
-    )
-    parser.add_argument("command", choices=["run", "report", "diagnose"])
-    parser.add_argument("--experiments", nargs="+", choices=list(EXPERIMENTS), default=list(EXPERIMENTS))
-    parser.add_argument(
-        "--tasks", nargs="+", choices=list(TASKS), help="train only these tasks (default: the experiments')"
-    )
-    parser.add_argument("--learners", nargs="+", choices=list(LEARNERS), default=list(LEARNERS))
-    parser.add_argument("--seeds", type=int, default=4)
-    parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--out", type=Path, default=ROOT)
-    args = parser.parse_args(argv)
-    tasks = args.tasks or [task for name in args.experiments for task in EXPERIMENTS[name]]
-    if args.command == "run":
-        sweep(runs_of(tasks, args.learners, args.seeds), train, args.out, args.jobs)
-    if args.command == "diagnose":
-        diagnose(tasks, args.seeds, args.out)
-        return
-    from benchmarks.studies.memory_report import report
+def diagnose_command(args: argparse.Namespace) -> None:
+    diagnose(args.tasks, args.seeds, args.out)
 
-    report(args.out, args.experiments, args.seeds)
 
+#: A plain ``run`` trains experiments a-c with the six compared learners; the variants are asked for by name.
+COMPARED = ["maddpg", "maddpg-fs4", "actor", "critic", "rmaddpg", "rppo"]
+MEMORY = Study(
+    STUDY,
+    __doc__.split("\n")[0],
+    list(TASKS),
+    list(LEARNERS),
+    train,
+    report,
+    default_tasks=[task for name in "abc" for task in EXPERIMENTS[name]],
+    default_learners=COMPARED,
+    commands={"diagnose": diagnose_command},
+)
 
 if __name__ == "__main__":
-    main()
+    MEMORY.main()

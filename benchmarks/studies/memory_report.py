@@ -15,19 +15,22 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from benchmarks.harness.archive import finished_runs
 from benchmarks.harness.evaluation import mean_and_error, versus
-from benchmarks.harness.runner import Run, read_result, write_json
+from benchmarks.harness.runner import write_json
 from benchmarks.studies.memory import EXPERIMENTS, LEARNERS, STUDY, TASKS, reference_returns
 
 REFERENCE_STYLES = {"remembering team": "-", "random team": ":"}
 
 
-def task_rows(task: str, root: Path, seeds: int) -> dict[str, Any]:
-    """Per learner: the seeds' greedy returns and curves (finished runs only)."""
+def task_rows(task: str, out: Path) -> dict[str, Any]:
+    """Per learner: the finished seeds' greedy returns, curves and commits (packed or not)."""
     rows = {}
     for name in LEARNERS:
-        results = [read_result(Run(STUDY, task, name, seed), root) for seed in range(seeds)]
-        results = [result for result in results if result is not None]
+        results = [
+            json.loads((run / "result.json").read_text())
+            for run in finished_runs(out, f"raw/{task}/{name}/seed*")
+        ]
         if results:
             rows[name] = {
                 "returns": np.array([result["greedy_return"] for result in results]),
@@ -79,7 +82,10 @@ def task_table(
     provenance = f"Trained on commit(s) {', '.join(commits) or '-'}"
     if unrecorded:
         provenance += f"; {unrecorded} run(s) from before results recorded their commit"
-    lines += ["", *summary["verdict"]["lines"], "", provenance + "."]
+    if rows:
+        lines += ["", *summary["verdict"]["lines"], "", provenance + "."]
+    else:
+        lines += ["", "No runs yet."]
     return [*lines, ""], summary
 
 
@@ -142,12 +148,16 @@ def plot_curves(task: str, rows: dict[str, Any], references: dict[str, np.ndarra
     plt.close(fig)
 
 
-def plot_budgets(summaries: dict[str, Any], path: Path) -> None:
-    """Experiment b: final greedy return against the message budget, learners and references."""
-    budgets = [(int(task.removeprefix("agent0-b")), task) for task in EXPERIMENTS["b"] if task in summaries]
-    budgets.sort()
+def plot_budgets(summaries: dict[str, Any], path: Path) -> bool:
+    """Experiment b: final greedy return against the message budget, learners and references (drawn
+    where two budgets have runs; returns whether it was)."""
+    budgets = sorted(
+        (int(task.removeprefix("agent0-b")), task)
+        for task in EXPERIMENTS["b"]
+        if summaries.get(task, {}).get("learners")
+    )
     if len(budgets) < 2:
-        return
+        return False
     fig, ax = plt.subplots(figsize=(7, 4.5))
     x = np.arange(len(budgets))
     for name, learner in LEARNERS.items():
@@ -172,11 +182,13 @@ def plot_budgets(summaries: dict[str, Any], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return True
 
 
-def report(root: Path, experiments: list[str], seeds: int) -> None:
-    """Write ``results.md``, ``summary.json`` and one figure per task (plus the budget sweep)."""
-    out = root / STUDY
+def report(out: Path) -> None:
+    """Write ``results.md``, ``summary.json`` and one figure per task (plus the budget sweep) of every
+    experiment into the study's folder ``out``, from the finished runs there."""
+    root = out.parent
     out.mkdir(parents=True, exist_ok=True)
     lines = [
         "# Memory study",
@@ -186,15 +198,13 @@ def report(root: Path, experiments: list[str], seeds: int) -> None:
         "",
     ]
     summaries = {}
-    for name in experiments:
-        for task in EXPERIMENTS[name]:
-            rows = task_rows(task, root, seeds)
-            references = reference_returns(task, root)
-            table, summaries[task] = task_table(task, rows, references, root)
-            lines += [*table, f"![{task}]({task}.png)", ""]
-            plot_curves(task, rows, references, out / f"{task}.png")
-    if "b" in experiments:
-        plot_budgets(summaries, out / "budgets.png")
+    for task in (task for tasks in EXPERIMENTS.values() for task in tasks):
+        rows = task_rows(task, out)
+        references = reference_returns(task, root)
+        table, summaries[task] = task_table(task, rows, references, root)
+        lines += [*table, f"![{task}]({task}.png)", ""]
+        plot_curves(task, rows, references, out / f"{task}.png")
+    if plot_budgets(summaries, out / "budgets.png"):
         lines += ["![budget sweep](budgets.png)", ""]
     (out / "results.md").write_text("\n".join(lines))
     write_json(out / "summary.json", summaries)
