@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
-from benchmarks.harness.runner import Run, write_json
 from benchmarks.harness.cli import ROOT
+from benchmarks.harness.runner import Run, write_json
 from benchmarks.studies.memory import STUDY, TASKS
 from sb3_rmaddpg import RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.envs.arrival import STEP_SIZE
