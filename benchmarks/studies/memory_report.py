@@ -83,7 +83,8 @@ def task_table(
     if unrecorded:
         provenance += f"; {unrecorded} run(s) from before results recorded their commit"
     if rows:
-        lines += ["", *summary["verdict"]["lines"], "", provenance + "."]
+        lines += [line for verdict in summary["verdict"]["lines"] for line in ("", verdict)]
+        lines += ["", provenance + "."]
     else:
         lines += ["", "No runs yet."]
     return [*lines, ""], summary
