@@ -1,5 +1,5 @@
-"""Ray, for the sweeps that outgrow one machine: ``rmaddpg-zoo-tune --ray`` and
-``python -m benchmarks.paper --ray``.
+"""Ray, for the sweeps that outgrow one machine: ``rmaddpg-zoo-tune --ray``,
+``python -m benchmarks.paper --ray`` and the studies' ``run --ray``.
 
 Ray is the optional extra ``cluster`` (``pip install "sb3_rmaddpg[cluster]"``). Nothing imports it but
 these functions, and they only when ``--ray`` is given, so every other command works without it.

@@ -8,9 +8,48 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.harness.runner import Run, sweep
+from sb3_rmaddpg.cluster import address
 
 #: Where every study writes, each under its own folder.
 ROOT = Path("benchmarks/results")
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--jobs``, ``--ray [ADDRESS]`` and ``--gpus-per-run``: where a sweep trains its runs
+    (:func:`~benchmarks.harness.runner.train_all`); check them with :func:`check_sweep_arguments`."""
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        help="runs trained at once, in parallel processes (default 1); with --ray and no address, the "
+        "CPUs of the Ray started here (default: all)",
+    )
+    parser.add_argument(
+        "--ray",
+        type=address,
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="train every run as a Ray task of one CPU: on a Ray started in this process, or on the "
+        "cluster whose head is at ADDRESS (HOST:PORT, or 'auto'); needs the 'cluster' extra",
+    )
+    parser.add_argument(
+        "--gpus-per-run", type=float, default=0.0, help="with --ray: GPUs per run (0.5: two runs share one)"
+    )
+
+
+def check_sweep_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Stop with a usage error naming the argument when the options of :func:`add_sweep_arguments` do not
+    go together."""
+    if args.jobs is not None and args.jobs < 1:
+        parser.error(f"argument --jobs: {args.jobs} is not a count of runs; expected an integer >= 1")
+    if args.ray and args.jobs is not None:
+        parser.error(
+            f"argument --jobs: with --ray {args.ray} the cluster's CPUs set how many runs train at once"
+        )
+    if args.gpus_per_run < 0 or (args.gpus_per_run > 0 and args.ray is None):
+        parser.error(
+            f"argument --gpus-per-run: {args.gpus_per_run:g}; expected a number >= 0, and --ray with it"
+        )
 
 
 @dataclass(frozen=True)
@@ -66,15 +105,16 @@ class Study:
         parser.add_argument(
             "--seeds", type=int, default=self.seeds, help="seeds 0..N-1 of every task and learner"
         )
-        parser.add_argument("--jobs", type=int, default=1, help="runs trained at once, in spawned processes")
+        add_sweep_arguments(parser)
         parser.add_argument("--out", type=Path, default=ROOT, help=f"results go to OUT/{self.name}")
         args = parser.parse_args(argv)
-        for name in ("seeds", "jobs"):
-            if getattr(args, name) < 1:
-                parser.error(f"argument --{name}: {getattr(args, name)}; expected an integer >= 1")
+        if args.seeds < 1:
+            parser.error(f"argument --seeds: {args.seeds}; expected an integer >= 1")
+        check_sweep_arguments(parser, args)
         if args.command in self.commands:
             self.commands[args.command](args)
             return
         if args.command == "run":
-            sweep(self.runs(args.tasks, args.learners, args.seeds), self.train, args.out, args.jobs)
+            runs = self.runs(args.tasks, args.learners, args.seeds)
+            sweep(runs, self.train, args.out, args.jobs, args.ray, args.gpus_per_run)
         self.report(args.out / self.name)

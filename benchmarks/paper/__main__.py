@@ -3,6 +3,7 @@
 import argparse
 from pathlib import Path
 
+from benchmarks.harness.cli import add_sweep_arguments, check_sweep_arguments
 from benchmarks.paper.experiments import (
     DEFAULT_SETTINGS,
     EXAMPLES_CONFIG,
@@ -14,7 +15,6 @@ from benchmarks.paper.experiments import (
     runs_of,
 )
 from benchmarks.paper.training import sweep
-from sb3_rmaddpg.cluster import address
 
 #: What ``all`` runs: the paper's three experiments of Section 5.2, then its example episodes.
 PAPER_EXPERIMENTS = ("observability", "maddpg-budget", "rmaddpg-budget")
@@ -54,35 +54,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--quick", action="store_true", help="a smoke run of minutes, written to OUT/paper-quick"
     )
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        help="runs trained at once, in parallel processes (default 1); with --ray and no address, the "
-        "CPUs of the Ray started here (default: all)",
-    )
-    parser.add_argument(
-        "--ray",
-        type=address,
-        nargs="?",
-        const="",
-        metavar="ADDRESS",
-        help="train every run as a Ray task of one CPU: on a Ray started in this process, or on the "
-        "cluster whose head is at ADDRESS (HOST:PORT, or 'auto'); needs the 'cluster' extra",
-    )
-    parser.add_argument(
-        "--gpus-per-run", type=float, default=0.0, help="with --ray: GPUs per run (0.5: two runs share one)"
-    )
+    add_sweep_arguments(parser)
     args = parser.parse_args(argv)
-    if args.jobs is not None and args.jobs < 1:
-        parser.error(f"argument --jobs: {args.jobs} is not a count of runs; expected an integer >= 1")
-    if args.ray and args.jobs is not None:
-        parser.error(
-            f"argument --jobs: with --ray {args.ray} the cluster's CPUs set how many runs train at once"
-        )
-    if args.gpus_per_run < 0 or (args.gpus_per_run > 0 and args.ray is None):
-        parser.error(
-            f"argument --gpus-per-run: {args.gpus_per_run:g}; expected a number >= 0, and --ray with it"
-        )
+    check_sweep_arguments(parser, args)
     return args
 
 

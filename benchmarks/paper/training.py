@@ -16,9 +16,7 @@ import pickle
 import random
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from datetime import timedelta
-from multiprocessing import get_context
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +28,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from benchmarks.harness.archive import finished_run
 from benchmarks.harness.evaluation import evaluate_paired, save_returns, summary
-from benchmarks.harness.runner import write_json
+from benchmarks.harness.runner import train_all, write_json
 from benchmarks.paper.authors_bug import inject_observation_shift
 from benchmarks.paper.experiments import (
     MAX_STEPS,
@@ -226,25 +224,13 @@ def is_finished(spec: RunSpec, settings: Settings, root: Path) -> bool:
     )
 
 
-class Progress:
-    """Prints each finished run with the sweep's progress: runs done, running, and the ETA at the pace
-    of this invocation (runs finished per second since it started, so parallel runs count)."""
-
-    def __init__(self, total: int, slots: int) -> None:
-        self.total, self.slots, self.done = total, slots, 0
-        self.start = time.perf_counter()
-
-    def report(self, spec: RunSpec, result: dict[str, Any]) -> None:
-        self.done += 1
-        left = self.total - self.done
-        eta = (time.perf_counter() - self.start) / self.done * left
-        print(
-            f"done {spec.config_key} seed {spec.seed}: greedy return {result['greedy_return']:.1f} "
-            f"sampled {result['sampled_return']:.1f} (train {result['train_wall_clock_s']:.0f} s, "
-            f"{result['sessions']} session(s)); {self.done}/{self.total} done, {min(left, self.slots)} "
-            f"running, ETA {timedelta(seconds=round(eta))}",
-            flush=True,
-        )
+def describe(spec: RunSpec, result: dict[str, Any]) -> str:
+    """The line a sweep prints for a finished run."""
+    return (
+        f"{spec.config_key} seed {spec.seed}: greedy return {result['greedy_return']:.1f} "
+        f"sampled {result['sampled_return']:.1f} (train {result['train_wall_clock_s']:.0f} s, "
+        f"{result['sessions']} session(s))"
+    )
 
 
 def sweep(
@@ -255,50 +241,20 @@ def sweep(
     ray_address: str | None = None,
     gpus_per_run: float = 0.0,
 ) -> None:
-    """Train every unfinished run of ``runs``: in this process, ``jobs`` at a time in spawned processes,
-    or as Ray tasks (``ray_address`` set: ``""`` starts Ray in this process with ``jobs`` CPUs, else the
-    address of a running cluster's head).
+    """Train every unfinished run of ``runs`` on the harness's loop, in this process, in spawned processes
+    or as Ray tasks (:func:`~benchmarks.harness.runner.train_all`).
 
-    A Ray task takes one CPU and ``gpus_per_run`` GPUs, and trains on the GPU when it has one. Its run
-    reads and writes ``root`` as a local run does, so on a cluster of several machines ``root`` (and the
-    repository) must be at the same path on every node, e.g. on a shared file system; a run that Ray
-    retries after a node died resumes from its last checkpoint there. ``jobs=1`` trains in this process,
-    which saves a worker's start-up (importing torch) per sweep.
+    A run trains on the GPU when its Ray task has one (``gpus_per_run > 0``), on the CPU as any other Ray
+    task, and on SB3's ``"auto"`` device without Ray. A run that Ray retries after a node died resumes from
+    its last checkpoint.
     """
-    todo = [spec for spec in runs if not is_finished(spec, settings, root)]
-    print(f"{len(runs) - len(todo)} of {len(runs)} runs already finished; training {len(todo)}", flush=True)
-    if ray_address is not None:
-        sweep_on_ray(todo, settings, root.resolve(), ray_address, jobs, gpus_per_run)
-        return
-    jobs = jobs or 1
-    progress = Progress(len(todo), jobs)
-    if jobs == 1:
-        for spec in todo:
-            progress.report(spec, train_run(spec, settings, root))
-        return
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(train_run, spec, settings, root): spec for spec in todo}
-        for future in as_completed(futures):
-            progress.report(futures[future], future.result())
-
-
-def sweep_on_ray(
-    todo: list[RunSpec], settings: Settings, root: Path, address: str, jobs: int | None, gpus: float
-) -> None:
-    """Train ``todo`` as Ray tasks, all submitted at once (the cluster queues them), reported as each
-    finishes; the first failure stops the sweep (Ray cancels the others when the driver leaves)."""
-    from sb3_rmaddpg.cluster import cluster_slots, connect
-
-    if not todo:
-        return
-    with connect(address, num_cpus=jobs) as ray:
-        task = ray.remote(num_cpus=1, num_gpus=gpus)(train_run)
-        device = "cuda" if gpus > 0 else "cpu"
-        slots = cluster_slots(ray, gpus)
-        nodes = sum(node["Alive"] for node in ray.nodes())
-        print(f"Ray: {slots} run(s) at once on {nodes} node(s)", flush=True)
-        pending = {task.remote(spec, settings, root, device): spec for spec in todo}
-        progress = Progress(len(todo), slots)
-        while pending:
-            (ready,), _ = ray.wait(list(pending), num_returns=1)
-            progress.report(pending.pop(ready), ray.get(ready))
+    device = "auto" if ray_address is None else "cuda" if gpus_per_run > 0 else "cpu"
+    train_all(
+        runs,
+        partial(is_finished, settings=settings, root=root),
+        partial(train_run, settings=settings, root=root.resolve(), device=device),
+        describe,
+        jobs,
+        ray_address,
+        gpus_per_run,
+    )
