@@ -28,6 +28,8 @@ import torch as th
 from optuna.trial import TrialState
 from test_zoo import TINY
 
+from benchmarks.harness.cli import Study
+from benchmarks.harness.runner import Run, read_result
 from benchmarks.paper import training
 from benchmarks.paper.__main__ import main, parse_args
 from benchmarks.paper.experiments import EXAMPLES_CONFIG, QUICK_SETTINGS, RunSpec
@@ -260,15 +262,28 @@ def two_workers_tune_as_the_local_path(cluster: str, tmp_path: Path) -> None:
         assert remote.intermediate_values == here.intermediate_values
 
 
+@pytest.fixture
+def ray_temp(ray_token: None, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    """Where a Ray started inside a command keeps its sessions (not /tmp/ray); afterwards, even on failure,
+    any process still naming it is killed and it is deleted. :return: the directory"""
+    pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+    monkeypatch.setenv("RAY_TMPDIR", temp)
+    try:
+        yield temp
+    finally:
+        for pid in our_processes(temp):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        shutil.rmtree(temp, ignore_errors=True)
+
+
 @pytest.mark.cluster
 def test_the_paper_command_on_a_ray_started_inside_it(
-    ray_token: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+    ray_temp: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     """``--ray`` without an address: the command starts Ray with ``--jobs`` CPUs on loopback only, trains,
     reports as without Ray, and leaves no Ray process behind."""
-    pytest.importorskip("ray", reason="Ray is the optional extra 'cluster': pip install -e '.[cluster]'")
-    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
-    monkeypatch.setenv("RAY_TMPDIR", temp)  # its sessions here, not in /tmp/ray
     node_ips: list[str] = []
     embedded = ray_cluster.connect
 
@@ -279,14 +294,8 @@ def test_the_paper_command_on_a_ray_started_inside_it(
             yield ray
 
     monkeypatch.setattr(ray_cluster, "connect", recording_nodes)
-    try:
-        main(["examples", "--quick", "--seeds", "1", "--out", str(tmp_path), "--ray", "--jobs", "1"])
-        assert our_processes(temp) == []
-    finally:
-        for pid in our_processes(temp):
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        shutil.rmtree(temp, ignore_errors=True)
+    main(["examples", "--quick", "--seeds", "1", "--out", str(tmp_path), "--ray", "--jobs", "1"])
+    assert our_processes(ray_temp) == []
     assert node_ips and all(ip.startswith("127.") for ip in node_ips), node_ips
     out = capsys.readouterr().out
     assert "Ray: 1 run(s) at once on 1 node(s)" in out and "1/1 done, 0 running" in out
@@ -295,6 +304,32 @@ def test_the_paper_command_on_a_ray_started_inside_it(
     assert result["episodes_trained"] == QUICK_SETTINGS.episodes and result["sessions"] == 1
     assert (root / "examples.png").is_file()
     assert "![examples](examples.png)" in (root / "results.md").read_text()
+
+
+def study_train(run: Run, directory: Path) -> dict:
+    """A study's run that trains nothing; its result names the process that ran it."""
+    return {"greedy_return": float(run.seed), "pid": os.getpid()}
+
+
+@pytest.mark.cluster
+def test_a_study_on_a_ray_started_inside_it(
+    ray_temp: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """A study's ``run --ray`` trains its runs as Ray tasks, in Ray's workers, writes their results as a
+    local run does and leaves no Ray process behind; a second ``run`` finds them finished."""
+    # Ray's workers inherit this environment: there they import study_train from this module
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]))
+    study = Study("s", "a study", ["task"], ["learner"], study_train, lambda root: None, seeds=2)
+    study.main(["run", "--out", str(tmp_path), "--ray", "--jobs", "1"])
+    assert our_processes(ray_temp) == []
+    out = capsys.readouterr().out
+    assert "Ray: 1 run(s) at once on 1 node(s)" in out and "2/2 done, 0 running, ETA" in out
+    results = [read_result(run, tmp_path) for run in study.runs(["task"], ["learner"], 2)]
+    assert [result["greedy_return"] for result in results] == [0.0, 1.0]
+    assert all(result["pid"] != os.getpid() for result in results)
+    assert results[1]["run"] == {"study": "s", "task": "task", "learner": "learner", "seed": 1}
+    study.main(["run", "--out", str(tmp_path), "--ray", "--jobs", "1"])
+    assert "2 of 2 runs already finished; training 0" in capsys.readouterr().out
 
 
 def test_without_ray_the_commands_run_and_name_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:

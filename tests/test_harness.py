@@ -88,6 +88,9 @@ def test_a_study_command_trains_its_grid_seed_by_seed_then_reports(tmp_path, cap
     with pytest.raises(SystemExit):
         study.main(["run", "--seeds", "0"])
     assert "argument --seeds: 0; expected an integer >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        study.main(["run", "--gpus-per-run", "1"])
+    assert "argument --gpus-per-run: 1; expected a number >= 0, and --ray with it" in capsys.readouterr().err
 
 
 def test_paired_returns_are_per_episode_and_repeatable():
