@@ -18,7 +18,16 @@ import numpy as np
 from benchmarks.harness.archive import finished_runs
 from benchmarks.harness.evaluation import mean_and_error, versus
 from benchmarks.harness.runner import write_json
-from benchmarks.studies.memory import EXPERIMENTS, LEARNERS, STUDY, TASKS, reference_returns
+from benchmarks.studies.memory import (
+    EXPERIMENTS,
+    LEARNERS,
+    MADDPG_KWARGS,
+    N_ENVS,
+    PPO_KWARGS,
+    STUDY,
+    TASKS,
+    reference_returns,
+)
 
 REFERENCE_STYLES = {"remembering team": "-", "random team": ":"}
 
@@ -196,6 +205,12 @@ def report(out: Path) -> None:
         "",
         "Written by `python -m benchmarks.studies.memory report` (`benchmarks/studies/memory.py`). Greedy",
         "returns on 500 fixed episodes (higher is better), mean ± standard error over seeds.",
+        "",
+        "A row is trained by `python -m benchmarks.studies.memory run --tasks TASK --learners LEARNER"
+        " --seeds 4 --jobs 2`, LEARNER one of "
+        + ", ".join(f"`{name}` ({learner.label})" for name, learner in LEARNERS.items())
+        + f"; the multi-agent learners with `{MADDPG_KWARGS}` on {N_ENVS} envs, RecurrentPPO (sb3-contrib's"
+        f" `MlpLstmPolicy`, one policy for every agent) with `{PPO_KWARGS}` on the {N_ENVS} copies' agents.",
         "",
     ]
     summaries = {}
