@@ -163,3 +163,5 @@ def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
     }
     assert memory_verdict(rows, remember=-60.0)["passed"] == ["actor"]
     assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []
+    no_gap = memory_verdict(rows, remember=-170.0)  # where memory cannot pay, nobody passes
+    assert no_gap["passed"] == [] and "cannot pay" in no_gap["lines"][0]

@@ -29,6 +29,8 @@ from benchmarks.studies.memory import (
     reference_returns,
 )
 
+#: A remembering team less than this much above MADDPG leaves no gap for memory to close.
+MIN_GAP = 1.0
 REFERENCE_STYLES = {"remembering team": "-", "random team": ":"}
 
 
@@ -73,8 +75,9 @@ def task_table(
         if maddpg is not None and name != "maddpg":
             diff, diff_error = versus(row["returns"], maddpg["returns"])
             gap = remember - maddpg["returns"].mean()
-            entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=diff / gap)
-            vs, closed = f"{diff:+.1f} ± {diff_error:.1f}", f"{diff / gap:.0%}"
+            share = diff / gap if gap > MIN_GAP else None
+            entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=share)
+            vs, closed = f"{diff:+.1f} ± {diff_error:.1f}", "no gap" if share is None else f"{share:.0%}"
         summary["learners"][name] = entry
         lines.append(
             f"| {LEARNERS[name].label} | {_fmt(mean, error)} | {len(row['returns'])} | {vs} | {closed} "
@@ -123,6 +126,11 @@ def memory_verdict(rows: dict[str, Any], remember: float) -> dict[str, Any]:
     if "maddpg" not in rows:
         return {"passed": passed, "lines": lines}
     gap = remember - rows["maddpg"]["returns"].mean()
+    if gap <= MIN_GAP:
+        return {
+            "passed": passed,
+            "lines": ["Memory cannot pay here: MADDPG is as good as the remembering team."],
+        }
     for name, row in rows.items():
         if name in memoryless or len(row["returns"]) < 2:
             continue
