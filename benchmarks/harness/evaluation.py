@@ -33,15 +33,16 @@ EVAL_EPISODES = 1000
 MODES = ("greedy", "sampled")
 
 
-def paired_returns(policy: Any, make_env: MakeEnv, episodes: int) -> np.ndarray:
-    """Greedy returns of ``policy`` on the ``episodes`` fixed episodes, one env each, in episode order.
+def paired_returns(policy: Any, make_env: MakeEnv, episodes: int, deterministic: bool = True) -> np.ndarray:
+    """Returns of ``policy`` (greedy unless ``deterministic`` is false) on the ``episodes`` fixed episodes,
+    one env each, in episode order.
 
     One episode per env, all of the same length (the studies' tasks truncate at a fixed step), so that
     SB3's ``evaluate_policy`` finishes them together and in env order.
 
     :raises RuntimeError: if the episodes did not all end at the same step
     """
-    metrics = evaluate_metrics(policy, make_env(episodes, EVAL_SEED_OFFSET), episodes, deterministic=True)
+    metrics = evaluate_metrics(policy, make_env(episodes, EVAL_SEED_OFFSET), episodes, deterministic)
     if len(np.unique(metrics["length"])) != 1:
         raise RuntimeError(
             f"paired evaluation needs episodes of one length, got {np.unique(metrics['length'])}"

@@ -42,7 +42,6 @@ from benchmarks.harness.evaluation import paired_returns
 from benchmarks.harness.runner import Run, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
-from sb3_rmaddpg.common.evaluation import evaluate_metrics
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
 from sb3_rmaddpg.envs.scripted import GoalSeekers, RandomTeam
 from sb3_rmaddpg.envs.speaker_listener import SpeakerListenerTeam, memory_speaker_listener
@@ -223,9 +222,7 @@ def evaluate(
         from sb3_rmaddpg.baselines import team_returns
 
         return team_returns(policy, make_env(episodes, EVAL_SEED_OFFSET).venv, deterministic)
-    if deterministic:
-        return paired_returns(policy, make_env, episodes)
-    return evaluate_metrics(policy, make_env(episodes, EVAL_SEED_OFFSET), episodes, False)["reward"]
+    return paired_returns(policy, make_env, episodes, deterministic)
 
 
 def train(run: Run, directory: Path) -> dict[str, Any]:
