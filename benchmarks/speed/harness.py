@@ -217,7 +217,11 @@ def bar_panels(panels: Sequence[Panel], path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.8), squeeze=False)
+    # a panel widens with its groups, so that each group's notes fit under it
+    widths = [max(5.5, 2.8 * len(panel.groups)) for panel in panels]
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(sum(widths), 4.8), squeeze=False, gridspec_kw={"width_ratios": widths}
+    )
     for ax, panel in zip(axes[0], panels):
         width = 0.8 / len(panel.series)
         for j, (name, values) in enumerate(panel.series.items()):

@@ -111,26 +111,31 @@ def measure(run: Run) -> Iterator[tuple[str, Any]]:
 
 
 def plot(report: dict[str, Any], path: Path) -> None:
-    """CPU ms per update of every configuration per batch size, the ratios under each batch and the
-    alternating ratios in a corner."""
+    """ms per update of every configuration per batch size (CPU time on one thread, wall time on more, where
+    CPU time adds the threads up), the main ratios under each batch and the alternating ratios in a corner."""
     result = report["result"]
+    threads = report["settings"]["threads"]
+    measure = "cpu" if threads == 1 else "wall"
     batches = list(result["summary"])
     names = list(result["runs"])
+    shown = ["gru_vs_lstm", *(f"{r}_compiled_vs_eager" for r in RNN_TYPES)]
+    shown += [f"lstm_vs_{peer}" for peer in result["commits"]]
     alternating = [report["gru_against_lstm_alternating"], *report.get("compiled_against_eager", {}).values()]
-    corner = "alternating in one process:\n" + "\n".join(
+    corner = f"alternating in one process ({batches[0]} episodes):\n" + "\n".join(
         f"{key}: {value:.2f}x" for entry in alternating for key, value in entry.items() if "_vs_" in key
     )
+    summary = result["summary"]
     panel = Panel(
-        "CPU ms per update (median over rounds)",
+        f"{measure.upper()} ms per update (median over rounds)",
         "ms",
-        [f"{b} episodes, {report['settings']['threads']} thread(s)" for b in batches],
-        {name: [result["summary"][b][f"{name}_cpu_ms"] for b in batches] for name in names},
-        labels={name: [f"{result['summary'][b][f'{name}_cpu_ms']:.0f}" for b in batches] for name in names},
+        [f"{b} episodes, {threads} thread(s)" for b in batches],
+        {name: [summary[b][f"{name}_{measure}_ms"] for b in batches] for name in names},
+        labels={name: [f"{summary[b][f'{name}_{measure}_ms']:.0f}" for b in batches] for name in names},
         notes=[
             "\n".join(
-                f"{k.removeprefix('cpu_')}: {v:.2f}x"
-                for k, v in result["summary"][b].items()
-                if k.startswith("cpu_")
+                f"{key}: {summary[b][f'{measure}_{key}']:.2f}x"
+                for key in shown
+                if f"{measure}_{key}" in summary[b]
             )
             for b in batches
         ],

@@ -5,6 +5,7 @@ so the page never drifts from the committed results.
     .. train-speed-table:: ../../benchmarks/results/speed/train.json
     .. threads-table:: ../../benchmarks/results/speed/threads.json
     .. update-speed-table:: ../../benchmarks/results/speed/update.json
+    .. rnn-speed-table:: ../../benchmarks/results/speed/rnn.json
     .. demo-summary-table:: ../_static/demo_summary.json
 
 A path is relative to the page; the page is rebuilt when the file changes.
@@ -232,6 +233,39 @@ def update_speed_text(data: dict[str, Any]) -> str:
     return "\n\n".join(blocks)
 
 
+def rnn_speed_text(data: dict[str, Any]) -> str:
+    """``python -m benchmarks.speed rnn``: ms per update of LSTM and GRU, eager and compiled and the peers."""
+    result, threads = data["result"], data["settings"]["threads"]
+    names = list(result["runs"])
+    pairs = [("gru_vs_lstm", "GRU over LSTM"), ("lstm_compiled_vs_eager", "compiled over eager, LSTM")]
+    pairs += [("gru_compiled_vs_eager", "compiled over eager, GRU")]
+    pairs += [(f"lstm_vs_{peer}", f"LSTM over {peer}") for peer in result["commits"]]
+    # CPU time on one thread; wall time where threads run in parallel (CPU time then adds them up).
+    measure = "cpu" if threads == 1 else "wall"
+    rows = [
+        [
+            f"{batch} episodes",
+            *(f"{s[f'{name}_{measure}_ms']:,.0f}" for name in names),
+            *(f"{s[f'{measure}_{key}']:.2f}x" for key, _ in pairs),
+            f"{s['lstm_compiled_compile_s']:.1f} / {s['gru_compiled_compile_s']:.1f}",
+        ]
+        for batch, s in result["summary"].items()
+    ]
+    loads = [run["load_average_1min"] for runs in result["runs"].values() for run in runs]
+    return "\n\n".join(
+        [
+            machine_line(data["machine"]),
+            f"**{threads} torch thread(s)**, {data['settings']['rounds']} rounds (one-minute load average "
+            f"{min(loads):.1f} to {max(loads):.1f}); {measure} milliseconds per update, median over rounds, "
+            "and speed-ups as medians of per-round ratios (above 1: faster):",
+            list_table(
+                ["batch", *names, *(f"speed-up, {label}" for _, label in pairs), "compile s (LSTM / GRU)"],
+                rows,
+            ),
+        ]
+    )
+
+
 def demo_summary_text(data: dict[str, Any]) -> str:
     """``python -m sb3_rmaddpg.demo``'s ``summary.json``: the run, then the greedy teams' measures."""
     settings, machine = data["settings"], data["machine"]
@@ -284,5 +318,6 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("train-speed-table", json_table(train_speed_text))
     app.add_directive("threads-table", json_table(threads_text))
     app.add_directive("update-speed-table", json_table(update_speed_text))
+    app.add_directive("rnn-speed-table", json_table(rnn_speed_text))
     app.add_directive("demo-summary-table", json_table(demo_summary_text))
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -75,8 +75,8 @@ class RecurrentMATD3(MultiAgentOffPolicyAlgorithm):
         :data:`~sb3_rmaddpg.common.divergence.DIVERGENCE_THRESHOLD`)
     :param compile_update: run each update through ``torch.compile`` (inductor; compiled on the first update,
         again when a batch's shape is new). The native LSTM/GRU kernels stay eager (compiling them unrolls
-        every step into the graph). Off by default: on CPU it was no faster than eager (0.92-0.99x at 64
-        episodes, 1 thread) after compiling for 15-35 s (``python -m benchmarks.speed rnn``)
+        every step into the graph). Off by default: on CPU it is slower than eager (0.85-0.94x at 16-256
+        episodes on 1 thread, 0.70-0.92x on 2) after compiling for 4-8 s (``python -m benchmarks.speed rnn``)
     :param torch_threads: torch threads on CPU while ``learn`` runs: ``"auto"`` (1 unless you set a
         count yourself), an int, or ``None`` to leave torch alone; see the base class
     :param policy_delay: critic updates per update of the actors and of all target networks
