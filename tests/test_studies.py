@@ -33,3 +33,26 @@ def test_fixed_point_compares_each_setting_with_straight_and_with_maddpg(tmp_pat
     vs_maddpg = table.split("| td3 | 1 |")[1].split("|")[2]
     difference = sum(result["greedy_returns"]) / tiny.eval - read_result(maddpg, tmp_path)["greedy_return"]
     assert float(vs_maddpg.split("±")[0]) == pytest.approx(difference, abs=0.006)
+
+
+def test_mpe_trains_a_curve_per_learner_and_reports_it_beside_the_reference_teams(tmp_path, monkeypatch):
+    from benchmarks.studies import mpe
+
+    monkeypatch.setattr(mpe, "STEPS", 2 * 1_600)  # two curve points of one 16-env rollout of 100 steps each
+    monkeypatch.setattr(mpe, "CURVE_POINTS", 2)
+    monkeypatch.setattr(mpe, "CURVE_EPISODES", 2)
+    monkeypatch.setattr(mpe, "EVAL_EPISODES", 3)
+    monkeypatch.setattr(mpe, "MADDPG_KWARGS", {**mpe.MADDPG_KWARGS, "learning_starts": 800, "batch_size": 4})
+    args = ["run", "--tasks", "simple_speaker_listener", "--learners", "maddpg", "rmatd3", "--seeds", "1"]
+    mpe.MPE.main([*args, "--out", str(tmp_path)])
+    maddpg, rmatd3 = mpe.MPE.runs(["simple_speaker_listener"], ["maddpg", "rmatd3"], 1)
+    result = read_result(rmatd3, tmp_path)
+    assert [point["steps"] for point in result["curve"]] == [1_600, 3_200]
+    assert result["algorithm"]["class"] == "RecurrentMATD3" and result["greedy_return"] < 0.0
+    summary = (tmp_path / "mpe" / "summary.json").read_text()
+    table = (tmp_path / "mpe" / "results.md").read_text()
+    assert "| R-MADDPG, TD3's tricks | " in table and "| *action-0 team* |" in table
+    assert '"simple_spread"' in summary and (tmp_path / "mpe" / "curves.png").stat().st_size > 10_000
+    # the references are cached per task and played on the same fixed episodes as the learners
+    references = mpe.reference_returns("simple_speaker_listener", tmp_path)
+    assert references["random team"].shape == (3,) and read_result(maddpg, tmp_path)["greedy_return"] < 0.0

@@ -26,7 +26,6 @@ fixed episodes as the scripted reference teams.
 """
 
 import argparse
-import time
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -38,6 +37,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from benchmarks.harness.cli import Study
+from benchmarks.harness.curves import learn_with_curve
 from benchmarks.harness.evaluation import paired_returns
 from benchmarks.harness.runner import Run, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
@@ -233,18 +233,13 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
     model = make_model(task, learner, run.seed)
     # RecurrentPPO counts one step per agent; the multi-agent learners one per team step.
     per_step = len(task.parallel_env().possible_agents) if learner.shared_ppo else 1
-    curve, start = [], time.perf_counter()
-    for point in range(1, CURVE_POINTS + 1):
-        model.learn(task.steps * per_step // CURVE_POINTS, reset_num_timesteps=False)
-        train_s = time.perf_counter() - start
-        curve.append(
-            {
-                "steps": point * task.steps // CURVE_POINTS,
-                "greedy_return": float(evaluate(task, learner, model, CURVE_EPISODES).mean()),
-                "train_s": train_s,
-            }
-        )
-        start = time.perf_counter() - train_s  # curve evaluations do not count as training time
+    curve = learn_with_curve(
+        model,
+        task.steps,
+        CURVE_POINTS,
+        lambda: evaluate(task, learner, model, CURVE_EPISODES).mean(),
+        per_step,
+    )
     returns = evaluate(task, learner, model, EVAL_EPISODES)
     directory.mkdir(parents=True, exist_ok=True)
     np.save(directory / "returns.npy", returns.astype(np.float32))

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from benchmarks.harness.archive import finished_runs
+from benchmarks.harness.curves import REFERENCE_STYLES, Curves, save_curves
 from benchmarks.harness.evaluation import mean_and_error, versus
 from benchmarks.harness.runner import write_json
 from benchmarks.studies.memory import (
@@ -31,7 +32,6 @@ from benchmarks.studies.memory import (
 
 #: A remembering team less than this much above MADDPG leaves no gap for memory to close.
 MIN_GAP = 1.0
-REFERENCE_STYLES = {"remembering team": "-", "random team": ":"}
 
 
 def task_rows(task: str, out: Path) -> dict[str, Any]:
@@ -148,22 +148,11 @@ def memory_verdict(rows: dict[str, Any], remember: float) -> dict[str, Any]:
 
 
 def plot_curves(task: str, rows: dict[str, Any], references: dict[str, np.ndarray], path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name, row in rows.items():
-        steps = np.array([point["steps"] for point in row["curves"][0]])
-        values = np.array([[point["greedy_return"] for point in curve] for curve in row["curves"]])
-        mean = values.mean(0)
-        ax.plot(steps, mean, color=LEARNERS[name].colour, label=f"{LEARNERS[name].label} ({len(values)})")
-        if len(values) > 1:
-            error = values.std(0, ddof=1) / np.sqrt(len(values))
-            ax.fill_between(steps, mean - error, mean + error, color=LEARNERS[name].colour, alpha=0.15)
-    for name, returns in references.items():
-        ax.axhline(returns.mean(), color="grey", ls=REFERENCE_STYLES.get(name, "--"), lw=1, label=name)
-    ax.set(xlabel="env steps", ylabel="greedy return (100 fixed episodes)", title=TASKS[task].label)
-    ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    learners = {
+        name: Curves(LEARNERS[name].label, LEARNERS[name].colour, row["curves"]) for name, row in rows.items()
+    }
+    means = {name: float(returns.mean()) for name, returns in references.items()}
+    save_curves([(TASKS[task].label, learners, means)], "greedy return (100 fixed episodes)", path)
 
 
 def plot_budgets(summaries: dict[str, Any], path: Path) -> bool:

@@ -1,0 +1,197 @@
+"""Reference scores on mpe2's standard tasks: MADDPG, R-MADDPG and R-MADDPG with TD3's tricks.
+
+The scores users compare a MARL library by, as rl-baselines3-zoo's benchmark page, EPyMARL and BenchMARL
+publish them: mpe2's ``simple_spread_v4`` (3 agents), ``simple_speaker_listener_v4`` and
+``simple_reference_v3``, as shipped (25 steps, discrete actions), each learner at the README quick start's
+settings on 16 envs for 300,000 env steps, 4 seeds; a learning curve of greedy returns on 100 fixed
+episodes after every tenth of the run, and the final greedy return on 500 fixed episodes, beside a
+random team and a team that always takes action 0 (mpe2's no-op; the speaker's first word)::
+
+    python -m benchmarks.studies.mpe run --seeds 4 --jobs 2
+    python -m benchmarks.studies.mpe report
+
+Results go to ``benchmarks/results/mpe/`` (``results.md``, ``summary.json``, ``curves.png``). The return is
+the team's: the sum over steps of the mean over agents of their rewards (what the learners optimise).
+"""
+
+import json
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from mpe2 import simple_reference_v3, simple_speaker_listener_v4, simple_spread_v4
+from stable_baselines3.common.vec_env import VecEnv
+
+from benchmarks.harness.archive import finished_runs
+from benchmarks.harness.cli import Study
+from benchmarks.harness.curves import Curves, learn_with_curve, save_curves
+from benchmarks.harness.evaluation import mean_and_error, paired_returns, versus
+from benchmarks.harness.runner import Run, write_json
+from benchmarks.studies.memory import MADDPG_KWARGS, N_ENVS
+from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
+from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
+from sb3_rmaddpg.envs.scripted import RandomTeam
+
+STUDY = "mpe"
+STEPS = 300_000
+EVAL_EPISODES = 500
+CURVE_EPISODES = 100
+CURVE_POINTS = 10
+#: task -> mpe2's parallel env as shipped (episodes of 25 steps, discrete actions)
+TASKS = {
+    "simple_spread": partial(simple_spread_v4.parallel_env, max_cycles=25),
+    "simple_speaker_listener": partial(simple_speaker_listener_v4.parallel_env, max_cycles=25),
+    "simple_reference": partial(simple_reference_v3.parallel_env, max_cycles=25),
+}
+#: learner -> (label, colour, algorithm, policy, its keyword arguments beside :data:`MADDPG_KWARGS`)
+LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] = {
+    "maddpg": ("MADDPG", "tab:red", RecurrentMADDPG, "MlpPolicy", {}),
+    "rmaddpg": ("R-MADDPG", "tab:green", RecurrentMADDPG, "LstmPolicy", {}),
+    # TD3 whole (twin critics, policy delay 2, target smoothing 0.2 on the target actors' logits)
+    "rmatd3": ("R-MADDPG, TD3's tricks", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
+}
+
+
+def make_env(task: str, n_envs: int, seed: int) -> VecEnv:
+    """``n_envs`` copies of the task, copy k seeded ``seed + k``."""
+    return make_multiagent_vec_env(TASKS[task], n_envs=n_envs, seed=seed)
+
+
+class ActionZero:
+    """Every agent takes action 0 in every step: mpe2's no-op move (and the speaker's first word)."""
+
+    def __init__(self, action_space: Any) -> None:
+        sample = action_space.sample()
+        self.zero = (
+            {agent: np.zeros_like(value) for agent, value in sample.items()}
+            if isinstance(sample, dict)
+            else np.zeros_like(sample)
+        )
+
+    def predict(
+        self, observation: Any, state: Any, episode_start: Any, deterministic: bool
+    ) -> tuple[np.ndarray | list, None]:
+        n_envs = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
+        if isinstance(self.zero, dict):
+            return [dict(self.zero) for _ in range(n_envs)], None
+        return np.stack([self.zero] * n_envs), None
+
+
+def returns_of(policy: Any, task: str, episodes: int) -> np.ndarray:
+    """Greedy returns of ``policy`` on the first ``episodes`` fixed episodes of ``task``."""
+    return paired_returns(policy, partial(make_env, task), episodes)
+
+
+def train(run: Run, directory: Path) -> dict[str, Any]:
+    """Train one learner on one task with one seed, a curve point every tenth of the run; save its model
+    and its final greedy returns on the fixed episodes."""
+    th.set_num_threads(1)
+    _, _, algorithm, policy, kwargs = LEARNERS[run.learner]
+    model = algorithm(policy, make_env(run.task, N_ENVS, run.seed), seed=run.seed, **MADDPG_KWARGS, **kwargs)
+    curve = learn_with_curve(
+        model, STEPS, CURVE_POINTS, lambda: returns_of(model, run.task, CURVE_EPISODES).mean()
+    )
+    returns = returns_of(model, run.task, EVAL_EPISODES)
+    directory.mkdir(parents=True, exist_ok=True)
+    np.save(directory / "returns.npy", returns.astype(np.float32))
+    model.save(directory / "model.zip")
+    return {
+        "steps": STEPS,
+        "train_s": curve[-1]["train_s"],
+        "greedy_return": float(returns.mean()),
+        "curve": curve,
+        "algorithm": {"class": algorithm.__name__, "policy": policy, **MADDPG_KWARGS, **kwargs},
+    }
+
+
+def reference_returns(task: str, root: Path) -> dict[str, np.ndarray]:
+    """The random and the action-0 teams' returns on the fixed episodes, cached as ``references.npz``."""
+    path = root / STUDY / "references" / f"{task}.npz"
+    if path.is_file():
+        return dict(np.load(path))
+    space = make_env(task, 1, 0).action_space
+    out = {
+        "random team": returns_of(RandomTeam(space, 0), task, EVAL_EPISODES),
+        "action-0 team": returns_of(ActionZero(space), task, EVAL_EPISODES),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **{name: values.astype(np.float32) for name, values in out.items()})
+    return out
+
+
+def report(out: Path) -> None:
+    """``results.md``, ``summary.json`` and ``curves.png`` (one panel per task) from the finished runs."""
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# Reference scores on mpe2's tasks",
+        "",
+        "Written by `python -m benchmarks.studies.mpe report` (`benchmarks/studies/mpe.py`); runs by "
+        "`python -m benchmarks.studies.mpe run --seeds 4 --jobs 2`. Each learner on 16 envs with "
+        f"`{MADDPG_KWARGS}` for {STEPS:,} env steps; greedy return on {EVAL_EPISODES} fixed episodes, "
+        "mean ± standard error over seeds (references: ± over episodes); *vs MADDPG* is the difference of "
+        "seed means ± its standard error; *vs random* the learner's mean less the random team's.",
+        "",
+    ]
+    summary: dict[str, Any] = {}
+    panels = []
+    for task in TASKS:
+        references = reference_returns(task, out.parent)
+        results = {
+            name: [
+                json.loads((r / "result.json").read_text())
+                for r in finished_runs(out, f"raw/{task}/{name}/seed*")
+            ]
+            for name in LEARNERS
+        }
+        results = {name: runs for name, runs in results.items() if runs}
+        lines += [
+            f"## {task}",
+            "",
+            "| learner | greedy return | seeds | vs MADDPG | vs random | train s (median) |",
+            "|---|---|---|---|---|---|",
+        ]
+        entries: dict[str, Any] = {}
+        for name, runs in results.items():
+            returns = np.array([r["greedy_return"] for r in runs])
+            mean, error = mean_and_error(returns)
+            entry: dict[str, Any] = {"mean": mean, "se": error, "seeds": len(runs)}
+            # the random team is one fixed reference: the difference keeps the learner's error over seeds
+            random = (mean - float(references["random team"].mean()), error)
+            entry["vs_random"] = random
+            vs = ""
+            if name != "maddpg" and "maddpg" in results:
+                maddpg = np.array([r["greedy_return"] for r in results["maddpg"]])
+                entry["vs_maddpg"] = versus(returns, maddpg)
+                vs = "{:+.1f} ± {:.1f}".format(*entry["vs_maddpg"])
+            entries[name] = entry
+            train_s = np.median([r["train_s"] for r in runs])
+            lines.append(
+                f"| {LEARNERS[name][0]} | {mean:.1f} ± {error:.1f} | {len(runs)} | {vs} | "
+                f"{random[0]:+.1f} ± {random[1]:.1f} | {train_s:.0f} |"
+            )
+        for name, values in references.items():
+            error = values.std(ddof=1) / np.sqrt(len(values))
+            lines.append(f"| *{name}* | {values.mean():.1f} ± {error:.1f} (episodes) | | | | |")
+        lines += ["" if results else "No runs yet.", ""]
+        summary[task] = {
+            "learners": entries,
+            "references": {name: float(values.mean()) for name, values in references.items()},
+        }
+        curves = {
+            name: Curves(LEARNERS[name][0], LEARNERS[name][1], [r["curve"] for r in runs])
+            for name, runs in results.items()
+        }
+        panels.append((task, curves, summary[task]["references"]))
+    save_curves(panels, f"greedy return ({CURVE_EPISODES} fixed episodes)", out / "curves.png")
+    lines += ["![curves](curves.png)", ""]
+    (out / "results.md").write_text("\n".join(lines))
+    write_json(out / "summary.json", summary)
+    print("\n".join(lines))
+
+
+MPE = Study(STUDY, __doc__.split("\n")[0], list(TASKS), list(LEARNERS), train, report)
+
+if __name__ == "__main__":
+    MPE.main()
