@@ -71,6 +71,16 @@ SETTINGS: dict[str, tuple[type[RecurrentMATD3], dict[str, Any]]] = {
     "lambda0.8": (RecurrentMATD3, {**NO_TRICKS, "td_lambda": 0.8}),
     "popart": (RecurrentMATD3, {**NO_TRICKS, "policy_kwargs": {"n_critics": 1, "normalize_returns": True}}),
     "critic_lr0.001": (RecurrentMATD3, {**NO_TRICKS, "critic_learning_rate": 1e-3}),
+    # Adam's steps are scale-free, so a critic regressing normalised values moves about sigma times further
+    # in value units per step than one regressing the returns: PopArt with the critic's rate cut to match.
+    "popart_critic_lr0.001": (
+        RecurrentMATD3,
+        {
+            **NO_TRICKS,
+            "policy_kwargs": {"n_critics": 1, "normalize_returns": True},
+            "critic_learning_rate": 1e-3,
+        },
+    ),
 }
 #: The arrival task of the probe.
 ENV_KWARGS = {"observability": "partial", "comm_budget": 20, "reward": "original"}
