@@ -165,3 +165,21 @@ def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
     assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []
     no_gap = memory_verdict(rows, remember=-170.0)  # where memory cannot pay, nobody passes
     assert no_gap["passed"] == [] and "cannot pay" in no_gap["lines"][0]
+
+
+def test_the_ppo_diagnosis_keeps_the_entries_of_models_trained_elsewhere(tmp_path, monkeypatch):
+    # Models are not committed: a diagnosis where only some are present must not drop the others' entries.
+    import benchmarks.studies.memory as memory
+
+    path = tmp_path / "memory" / "ppo_diagnosis.json"
+    path.parent.mkdir()
+    path.write_text(json.dumps({"first-step/seed0": {"entropy": 2.0}, "agent0-b5/seed1": {"entropy": 9.0}}))
+    model = Run("memory", "agent0-b5", "rppo", 1).directory(tmp_path) / "model.zip"
+    model.parent.mkdir(parents=True)
+    model.write_bytes(b"")
+    monkeypatch.setattr(memory, "ppo_diagnosis", lambda task, seed, root: {"entropy": float(seed)})
+    memory.diagnose(["agent0-b5"], 2, tmp_path)
+    assert json.loads(path.read_text()) == {
+        "agent0-b5/seed1": {"entropy": 1.0},
+        "first-step/seed0": {"entropy": 2.0},
+    }

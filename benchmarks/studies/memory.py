@@ -26,6 +26,7 @@ fixed episodes as the scripted reference teams.
 """
 
 import argparse
+import json
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -289,14 +290,15 @@ def ppo_diagnosis(task_name: str, seed: int, root: Path, episodes: int = 200) ->
 
 def diagnose(tasks: list[str], seeds: int, root: Path) -> None:
     """:func:`ppo_diagnosis` of every finished RecurrentPPO run whose model is here, into
-    ``ppo_diagnosis.json`` (read by the report)."""
-    out = {}
+    ``ppo_diagnosis.json`` (read by the report), beside the entries of runs whose models are elsewhere."""
+    path = root / STUDY / "ppo_diagnosis.json"
+    out = json.loads(path.read_text()) if path.is_file() else {}
     for task in tasks:
         for seed in range(seeds):
             if (Run(STUDY, task, "rppo", seed).directory(root) / "model.zip").is_file():
                 out[f"{task}/seed{seed}"] = diagnosis = ppo_diagnosis(task, seed, root)
                 print(task, seed, {key: round(value, 3) for key, value in diagnosis.items()}, flush=True)
-    write_json(root / STUDY / "ppo_diagnosis.json", out)
+    write_json(path, dict(sorted(out.items())))
 
 
 def reference_returns(task_name: str, root: Path) -> dict[str, np.ndarray]:
