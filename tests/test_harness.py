@@ -146,6 +146,15 @@ def test_the_memory_study_trains_evaluates_and_reports(tmp_path, monkeypatch):
     page = (tmp_path / "memory" / "results.md").read_text()
     assert "| R-MADDPG |" in page and "*remembering team*" in page
     assert (tmp_path / "memory" / "first-step.png").stat().st_size > 0
+    # the critic probe adds this seed's shares beside those of seeds probed elsewhere
+    from benchmarks.studies import critic_probe
+
+    probed = tmp_path / "memory" / "critic_probe.json"
+    probed.write_text(json.dumps({"share_toward_goal": {"seed3": {"maddpg": 0.5}}}))
+    critic_probe.main(["--learners", "maddpg", "rmaddpg", "--episodes", "4", "--out", str(tmp_path)])
+    shares = json.loads(probed.read_text())["share_toward_goal"]
+    assert shares["seed3"] == {"maddpg": 0.5} and set(shares["seed0"]) == {"maddpg", "rmaddpg"}
+    assert all(0.0 <= share <= 1.0 for share in shares["seed0"].values())
 
 
 def test_the_memory_verdict_needs_both_margins_and_half_the_gap():

@@ -7,11 +7,12 @@ closer to the goal, on steps where it is still more than 0.1 away. An MLP critic
 scores above the 2-in-5 of a random ranking, because from an agent's position alone the goal lies more
 often toward the centre; a critic that remembers the goal should score near 1.
 
-``python -m benchmarks.studies.critic_probe`` reads the models of the finished runs (seed 0 by default) and
-writes ``benchmarks/results/memory/critic_probe.json``.
+``python -m benchmarks.studies.critic_probe --seed N`` reads the models of the finished runs of seed N (0 by
+default) and adds their shares, per seed and learner, to ``benchmarks/results/memory/critic_probe.json``.
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -77,22 +78,28 @@ def probe(path: Path, obs: np.ndarray, actions: np.ndarray, distance: np.ndarray
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.studies.critic_probe", description=__doc__)
-    parser.add_argument("--learners", nargs="+", default=["maddpg", "actor", "critic", "rmaddpg"])
+    parser.add_argument(
+        "--learners", nargs="+", default=["maddpg", "actor", "critic", "rmaddpg", "rmaddpg-gru"]
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--out", type=Path, default=ROOT)
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     obs, actions, distance, gain = remembering_histories(args.episodes)
+    # models are not committed: the shares of seeds probed elsewhere stay beside this seed's
+    path = args.out / STUDY / "critic_probe.json"
+    shares = json.loads(path.read_text())["share_toward_goal"] if path.is_file() else {}
     results = {}
     for learner in args.learners:
-        path = Run(STUDY, "first-step", learner, args.seed).directory(args.out) / "model.zip"
-        if path.is_file():
-            results[learner] = probe(path, obs, actions, distance, gain)
+        model = Run(STUDY, "first-step", learner, args.seed).directory(args.out) / "model.zip"
+        if model.is_file():
+            results[learner] = probe(model, obs, actions, distance, gain)
             print(
                 f"{learner}: the critic's best move of agent 0 goes toward the goal in {results[learner]:.0%}"
             )
-    write_json(args.out / STUDY / "critic_probe.json", {"seed": args.seed, "share_toward_goal": results})
+    shares[f"seed{args.seed}"] = {**shares.get(f"seed{args.seed}", {}), **results}
+    write_json(path, {"episodes": args.episodes, "share_toward_goal": dict(sorted(shares.items()))})
 
 
 if __name__ == "__main__":
