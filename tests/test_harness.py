@@ -174,6 +174,9 @@ def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
     assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []
     no_gap = memory_verdict(rows, remember=-170.0)  # where memory cannot pay, nobody passes
     assert no_gap["passed"] == [] and "cannot pay" in no_gap["lines"][0]
+    # a memoryless team as good as the remembering one: MADDPG's gap is one of learning, not of memory
+    learning_gap = memory_verdict(rows, remember=-60.0, memoryless_team=-60.5)
+    assert learning_gap["passed"] == [] and "best memoryless team (-60.5)" in learning_gap["lines"][0]
 
 
 def test_the_ppo_diagnosis_keeps_the_entries_of_models_trained_elsewhere(tmp_path, monkeypatch):

@@ -60,6 +60,7 @@ def task_table(
     task: str, rows: dict[str, Any], references: dict[str, np.ndarray], root: Path
 ) -> tuple[list[str], dict]:
     remember = float(references["remembering team"].mean())
+    memoryless = max(float(r.mean()) for name, r in references.items() if name.startswith("memoryless"))
     maddpg = rows.get("maddpg")
     lines = [
         f"## {TASKS[task].label} (`{task}`, {TASKS[task].steps:,} steps)",
@@ -75,7 +76,7 @@ def task_table(
         if maddpg is not None and name != "maddpg":
             diff, diff_error = versus(row["returns"], maddpg["returns"])
             gap = remember - maddpg["returns"].mean()
-            share = diff / gap if gap > MIN_GAP else None
+            share = diff / gap if gap > MIN_GAP and remember - memoryless > MIN_GAP else None
             entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=share)
             vs, closed = f"{diff:+.1f} ± {diff_error:.1f}", "no gap" if share is None else f"{share:.0%}"
         summary["learners"][name] = entry
@@ -87,7 +88,7 @@ def task_table(
         summary["references"][name] = float(returns.mean())
         error = returns.std(ddof=1) / np.sqrt(len(returns))
         lines.append(f"| *{name}* | {_fmt(float(returns.mean()), float(error))} (episodes) | | | | |")
-    summary["verdict"] = memory_verdict(rows, remember)
+    summary["verdict"] = memory_verdict(rows, remember, memoryless)
     lines += ppo_lines(task, root)
     commits = sorted({commit for row in rows.values() for commit in row["commits"] if commit})
     unrecorded = sum(commit is None for row in rows.values() for commit in row["commits"])
@@ -117,15 +118,24 @@ def ppo_lines(task: str, root: Path) -> list[str]:
     return ["", f"RecurrentPPO on 200 of the episodes ({'; '.join(parts)})."]
 
 
-def memory_verdict(rows: dict[str, Any], remember: float) -> dict[str, Any]:
+def memory_verdict(rows: dict[str, Any], remember: float, memoryless_team: float = -np.inf) -> dict[str, Any]:
     """Whether memory pays: which learners with memory beat both memoryless learners (MADDPG, and MADDPG on
     stacked frames) by more than two standard errors over seeds and close at least half of MADDPG's gap to
-    the remembering team."""
+    the remembering team. Nobody can where the best memoryless team is as good as the remembering one (then
+    MADDPG's gap is a gap in learning, not in memory), or where MADDPG is."""
     memoryless = [name for name in ("maddpg", "maddpg-fs4") if name in rows]
     passed, lines = [], []
     if "maddpg" not in rows:
         return {"passed": passed, "lines": lines}
     gap = remember - rows["maddpg"]["returns"].mean()
+    if remember - memoryless_team <= MIN_GAP:
+        return {
+            "passed": passed,
+            "lines": [
+                f"Memory cannot pay here: the best memoryless team ({memoryless_team:.1f}) is as good as the "
+                f"remembering team ({remember:.1f})."
+            ],
+        }
     if gap <= MIN_GAP:
         return {
             "passed": passed,
