@@ -115,7 +115,6 @@ def test_rnn_summary_names_only_the_ratios_measured_and_the_compile_time():
     assert not any("gru" in key for key in s)
 
 
-
 @pytest.mark.parametrize("name", ["rnn", "rnn_2threads"])
 def test_the_committed_rnn_results_draw_their_figure_with_one_column_group_per_batch(tmp_path, name):
     # The committed JSON is what the docs' table and the PNG are drawn from: both must read every batch.
@@ -125,6 +124,7 @@ def test_the_committed_rnn_results_draw_their_figure_with_one_column_group_per_b
     measure = "cpu" if report["settings"]["threads"] == 1 else "wall"
     for entry in report["result"]["summary"].values():
         assert entry[f"{measure}_gru_vs_lstm"] > 0 and entry["lstm_compiled_compile_s"] > 0
+
 
 def fake_command(**attributes) -> types.ModuleType:
     """A command module whose ``measure`` yields a value per part, scaled by the ``scale`` setting."""
