@@ -56,3 +56,13 @@ def test_mpe_trains_a_curve_per_learner_and_reports_it_beside_the_reference_team
     # the references are cached per task and played on the same fixed episodes as the learners
     references = mpe.reference_returns("simple_speaker_listener", tmp_path)
     assert references["random team"].shape == (3,) and read_result(maddpg, tmp_path)["greedy_return"] < 0.0
+
+
+def test_action_zero_team_plays_action_zero_for_every_agent_of_every_env():
+    from benchmarks.studies import mpe
+
+    env = mpe.make_env("simple_speaker_listener", 3, 0)
+    actions, state = mpe.ActionZero(env.action_space).predict(env.reset(), None, None, True)
+    assert state is None and len(actions) == 3
+    assert all(action == 0 for joint in actions for action in joint.values())
+    assert set(actions[0]) == set(env.action_space.spaces)

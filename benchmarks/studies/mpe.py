@@ -59,24 +59,17 @@ def make_env(task: str, n_envs: int, seed: int) -> VecEnv:
     return make_multiagent_vec_env(TASKS[task], n_envs=n_envs, seed=seed)
 
 
-class ActionZero:
+class ActionZero(RandomTeam):
     """Every agent takes action 0 in every step: mpe2's no-op move (and the speaker's first word)."""
 
     def __init__(self, action_space: Any) -> None:
-        sample = action_space.sample()
-        self.zero = (
-            {agent: np.zeros_like(value) for agent, value in sample.items()}
-            if isinstance(sample, dict)
-            else np.zeros_like(sample)
-        )
+        super().__init__(action_space, seed=0)
 
-    def predict(
-        self, observation: Any, state: Any, episode_start: Any, deterministic: bool
-    ) -> tuple[np.ndarray | list, None]:
-        n_envs = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
-        if isinstance(self.zero, dict):
-            return [dict(self.zero) for _ in range(n_envs)], None
-        return np.stack([self.zero] * n_envs), None
+    def joint_action(self) -> Any:
+        sample = self.action_space.sample()
+        if isinstance(sample, dict):
+            return {agent: np.zeros_like(value) for agent, value in sample.items()}
+        return np.zeros_like(sample)
 
 
 def returns_of(policy: Any, task: str, episodes: int) -> np.ndarray:

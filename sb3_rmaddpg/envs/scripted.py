@@ -197,5 +197,9 @@ class RandomTeam:
     ) -> tuple[np.ndarray | list, None]:
         """One sample per env: stacked, or a list for ``Dict``/``Tuple`` spaces (a VecEnv's format)."""
         n_envs = len(next(iter(observation.values())) if isinstance(observation, dict) else observation)
-        samples = [self.action_space.sample() for _ in range(n_envs)]
+        samples = [self.joint_action() for _ in range(n_envs)]
         return (samples if isinstance(samples[0], (dict, tuple)) else np.stack(samples)), None
+
+    def joint_action(self) -> Any:
+        """One env's joint action (a subclass's fixed team overrides it and keeps the batching)."""
+        return self.action_space.sample()
