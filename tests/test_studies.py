@@ -1,6 +1,8 @@
 """The studies on the harness at a tiny size: each trains its grid through the shared command line, writes
 one result per run and reports from the finished runs."""
 
+import json
+
 import pytest
 
 from benchmarks.harness.runner import read_result
@@ -66,3 +68,25 @@ def test_action_zero_team_plays_action_zero_for_every_agent_of_every_env():
     assert state is None and len(actions) == 3
     assert all(action == 0 for joint in actions for action in joint.values())
     assert set(actions[0]) == set(env.action_space.spaces)
+
+
+def test_early_runs_report_returns_and_how_committed_each_greedy_policy_is(tmp_path, monkeypatch):
+    from benchmarks.studies import mpe
+
+    monkeypatch.setattr(mpe, "EARLY_STEPS", 1_600)
+    monkeypatch.setattr(mpe, "EARLY_KWARGS", {**mpe.EARLY_KWARGS, "learning_starts": 800, "batch_size": 4})
+    monkeypatch.setattr(mpe, "EARLY_TASKS", ["simple_speaker_listener"])
+    monkeypatch.setattr(mpe, "EARLY_LEARNERS", ["maddpg"])
+    monkeypatch.setattr(mpe, "CURVE_EPISODES", 4)
+    monkeypatch.setattr(mpe, "EVAL_EPISODES", 3)
+    monkeypatch.setattr(mpe, "TASKS", {"simple_speaker_listener": mpe.TASKS["simple_speaker_listener"]})
+    mpe.MPE.main(["early", "--seeds", "1", "--out", str(tmp_path)])
+    runs = json.loads((tmp_path / "mpe" / "early.json").read_text())
+    shares = runs["simple_speaker_listener/maddpg/seed0"]["greedy_action_share"]
+    assert set(shares) == {"listener_0", "speaker_0"}
+    assert 1 / 5 <= shares["listener_0"] <= 1 and 1 / 3 <= shares["speaker_0"] <= 1
+    table = (tmp_path / "mpe" / "results.md").read_text()
+    assert "| simple_speaker_listener | MADDPG | 1 | " in table
+    # a second call trains nothing: the finished run is kept as it was
+    mpe.early(1, tmp_path)
+    assert json.loads((tmp_path / "mpe" / "early.json").read_text()) == runs

@@ -9,12 +9,20 @@ random team and a team that always takes action 0 (mpe2's no-op; the speaker's f
 
     python -m benchmarks.studies.mpe run --seeds 4 --jobs 2
     python -m benchmarks.studies.mpe report
+    python -m benchmarks.studies.mpe early --seeds 4
+
+``early`` repeats a new user's run, the docs' fast settings (docs/guide/pettingzoo.rst: 8 envs, batch 32,
+learning_starts 3,200, gradient_steps 4) stopped after 25,600 steps, MADDPG and R-MADDPG on speaker-listener
+and spread, and adds how committed each greedy policy is (the share of its most played action) to tell a
+young deterministic policy from a broken learner (``early.json``, a section of ``results.md``).
 
 Results go to ``benchmarks/results/mpe/`` (``results.md``, ``summary.json``, ``curves.png``). The return is
 the team's: the sum over steps of the mean over agents of their rewards (what the learners optimise).
 """
 
+import argparse
 import json
+from collections import Counter, defaultdict
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -27,7 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from benchmarks.harness.archive import finished_runs
 from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_with_curve, save_curves
-from benchmarks.harness.evaluation import mean_and_error, paired_returns, versus
+from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, paired_returns, versus
 from benchmarks.harness.runner import Run, write_json
 from benchmarks.studies.memory import MADDPG_KWARGS, N_ENVS
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
@@ -52,6 +60,13 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     # TD3 whole (twin critics, policy delay 2, target smoothing 0.2 on the target actors' logits)
     "rmatd3": ("R-MADDPG, TD3's tricks", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
 }
+#: :func:`early`'s run: the docs' fast settings on 8 envs, stopped where a user's evaluation found R-MADDPG
+#: far below a random team on speaker-listener.
+EARLY_STEPS = 25_600
+EARLY_ENVS = 8
+EARLY_KWARGS = {"batch_size": 32, "learning_starts": 3_200, "gradient_steps": 4}
+EARLY_TASKS = ["simple_speaker_listener", "simple_spread"]
+EARLY_LEARNERS = ["maddpg", "rmaddpg"]
 
 
 def make_env(task: str, n_envs: int, seed: int) -> VecEnv:
@@ -75,6 +90,83 @@ class ActionZero(RandomTeam):
 def returns_of(policy: Any, task: str, episodes: int) -> np.ndarray:
     """Greedy returns of ``policy`` on the first ``episodes`` fixed episodes of ``task``."""
     return paired_returns(policy, partial(make_env, task), episodes)
+
+
+def greedy_action_shares(policy: Any, task: str, episodes: int) -> dict[str, float]:
+    """Per agent, the share of its greedy actions on the fixed episodes that are its most played action: 1
+    for a policy that always does the same, 1/n for one that plays its n actions equally often."""
+    env = make_env(task, episodes, EVAL_SEED_OFFSET)
+    obs, state, starts = env.reset(), None, np.ones(episodes, dtype=bool)
+    counts: dict[str, Counter[int]] = defaultdict(Counter)
+    while True:
+        actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
+        for joint in actions:
+            for agent, action in joint.items():
+                counts[agent][int(action)] += 1
+        obs, _, starts, _ = env.step(actions)
+        if starts.all():  # the tasks' episodes all end at their last cycle
+            return {agent: max(c.values()) / c.total() for agent, c in sorted(counts.items())}
+
+
+def early(seeds: int, root: Path) -> None:
+    """Train and evaluate the :data:`EARLY_STEPS` runs missing from ``early.json`` (greedy and sampled
+    returns on :data:`CURVE_EPISODES` fixed episodes, the greedy action shares), saving after each."""
+    th.set_num_threads(1)
+    path = root / STUDY / "early.json"
+    out = json.loads(path.read_text()) if path.is_file() else {}
+    for task in EARLY_TASKS:
+        for name in EARLY_LEARNERS:
+            for seed in range(seeds):
+                key = f"{task}/{name}/seed{seed}"
+                if key in out:
+                    continue
+                _, _, algorithm, policy, kwargs = LEARNERS[name]
+                env = make_env(task, EARLY_ENVS, seed)
+                model = algorithm(policy, env, seed=seed, **EARLY_KWARGS, **kwargs).learn(EARLY_STEPS)
+                out[key] = {
+                    "greedy_return": float(returns_of(model, task, CURVE_EPISODES).mean()),
+                    "sampled_return": float(
+                        paired_returns(model, partial(make_env, task), CURVE_EPISODES, False).mean()
+                    ),
+                    "greedy_action_share": greedy_action_shares(model, task, CURVE_EPISODES),
+                }
+                print(key, out[key], flush=True)
+                write_json(path, dict(sorted(out.items())))
+
+
+def early_lines(root: Path, references: dict[str, dict[str, float]]) -> list[str]:
+    """The section of ``results.md`` on :func:`early`'s runs, if any."""
+    path = root / "early.json"
+    if not path.is_file():
+        return []
+    runs = json.loads(path.read_text())
+    lines = [
+        f"## After {EARLY_STEPS:,} steps at the docs' fast settings",
+        "",
+        f"`python -m benchmarks.studies.mpe early --seeds 4`: {EARLY_ENVS} envs with `{EARLY_KWARGS}`, "
+        f"greedy and sampled returns on {CURVE_EPISODES} fixed episodes, mean ± standard error over seeds; "
+        "*most played* is, per agent, the share of the greedy policy's actions that are its most played "
+        "action (mean over seeds; 1 = always the same action).",
+        "",
+        "| task | learner | seeds | greedy return | sampled return | most played | random team |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task in EARLY_TASKS:
+        for name in EARLY_LEARNERS:
+            found = [run for key, run in runs.items() if key.startswith(f"{task}/{name}/")]
+            if not found:
+                continue
+            greedy = mean_and_error([run["greedy_return"] for run in found])
+            sampled = mean_and_error([run["sampled_return"] for run in found])
+            shares = ", ".join(
+                f"{agent} {np.mean([run['greedy_action_share'][agent] for run in found]):.2f}"
+                for agent in found[0]["greedy_action_share"]
+            )
+            lines.append(
+                f"| {task} | {LEARNERS[name][0]} | {len(found)} | {greedy[0]:.1f} ± {greedy[1]:.1f} | "
+                f"{sampled[0]:.1f} ± {sampled[1]:.1f} | {shares} | {references[task]['random team']:.1f} |"
+            )
+    return [*lines, ""]
 
 
 def train(run: Run, directory: Path) -> dict[str, Any]:
@@ -179,12 +271,26 @@ def report(out: Path) -> None:
         panels.append((task, curves, summary[task]["references"]))
     save_curves(panels, f"greedy return ({CURVE_EPISODES} fixed episodes)", out / "curves.png")
     lines += ["![curves](curves.png)", ""]
+    lines += early_lines(out, {task: entry["references"] for task, entry in summary.items()})
     (out / "results.md").write_text("\n".join(lines))
     write_json(out / "summary.json", summary)
     print("\n".join(lines))
 
 
-MPE = Study(STUDY, __doc__.split("\n")[0], list(TASKS), list(LEARNERS), train, report)
+def early_command(args: argparse.Namespace) -> None:
+    early(args.seeds, args.out)
+    report(args.out / STUDY)
+
+
+MPE = Study(
+    STUDY,
+    __doc__.split("\n")[0],
+    list(TASKS),
+    list(LEARNERS),
+    train,
+    report,
+    commands={"early": early_command},
+)
 
 if __name__ == "__main__":
     MPE.main()
