@@ -2,6 +2,7 @@
 one result per run and reports from the finished runs."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -90,3 +91,12 @@ def test_early_runs_report_returns_and_how_committed_each_greedy_policy_is(tmp_p
     # a second call trains nothing: the finished run is kept as it was
     mpe.early(1, tmp_path)
     assert json.loads((tmp_path / "mpe" / "early.json").read_text()) == runs
+
+
+def test_spread_is_compared_with_agilerl_from_the_committed_runs():
+    from benchmarks.studies import mpe
+
+    lines = mpe.agilerl_lines(Path(__file__).parents[1] / "benchmarks" / "results")
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines if line.startswith("| ")}
+    assert {"ours", "agilerl"} <= set(rows) and "(seed 2)" in rows["agilerl"]
+    assert mpe.agilerl_lines(Path("no-such-results")) == []

@@ -37,6 +37,8 @@ from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_with_curve, save_curves
 from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, paired_returns, versus
 from benchmarks.harness.runner import Run, write_json
+from benchmarks.speed.agilerl_maddpg import SPREAD_BATCH, TRAIN_FREQ
+from benchmarks.speed.workloads import collect_returns
 from benchmarks.studies.memory import MADDPG_KWARGS, N_ENVS
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
 from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
@@ -169,6 +171,31 @@ def early_lines(root: Path, references: dict[str, dict[str, float]]) -> list[str
     return [*lines, ""]
 
 
+def agilerl_lines(root: Path) -> list[str]:
+    """The section of ``results.md`` comparing spread's returns with AgileRL's MADDPG, from the committed
+    ``python -m benchmarks.speed spread`` runs (both libraries at AgileRL's settings), if there."""
+    directory = root / "speed" / "spread"
+    if not directory.is_dir():
+        return []
+    returns = collect_returns(directory)
+    lines = [
+        "## simple_spread against AgileRL's MADDPG",
+        "",
+        "`python -m benchmarks.speed spread` (`benchmarks/speed/spread.py`): both libraries' MADDPG at "
+        f"AgileRL's settings (one env, batches of {SPREAD_BATCH} transitions, one update per {TRAIN_FREQ} "
+        f"env steps, lr 0.01) for {', '.join(f'{steps:,}' for steps in returns['steps'])} steps; the team "
+        "return (as above) on 20 episodes of seeded envs after training (ours: `predict`'s default, "
+        "sampled; AgileRL: its evaluation mode), per seed, and the median over seeds.",
+        "",
+        "| runner | eval return per seed | median |",
+        "|---|---|---|",
+    ]
+    for runner, runs in returns["runs"].items():
+        per_seed = ", ".join(f"{run['eval_return']:.1f} (seed {run['seed']})" for run in runs)
+        lines.append(f"| {runner} | {per_seed} | {returns['summary'][runner]['eval_return']:.1f} |")
+    return [*lines, ""]
+
+
 def train(run: Run, directory: Path) -> dict[str, Any]:
     """Train one learner on one task with one seed, a curve point every tenth of the run; save its model
     and its final greedy returns on the fixed episodes."""
@@ -272,6 +299,7 @@ def report(out: Path) -> None:
     save_curves(panels, f"greedy return ({CURVE_EPISODES} fixed episodes)", out / "curves.png")
     lines += ["![curves](curves.png)", ""]
     lines += early_lines(out, {task: entry["references"] for task, entry in summary.items()})
+    lines += agilerl_lines(out.parent)
     (out / "results.md").write_text("\n".join(lines))
     write_json(out / "summary.json", summary)
     print("\n".join(lines))
