@@ -14,6 +14,7 @@ from benchmarks.harness.archive import pack
 from benchmarks.paper import training
 from benchmarks.paper.__main__ import main
 from benchmarks.paper.experiments import (
+    ARCHITECTURES,
     DECISIVE_SETTINGS,
     DEFAULT_SETTINGS,
     EXPERIMENTS,
@@ -21,12 +22,12 @@ from benchmarks.paper.experiments import (
     Config,
     RunSpec,
     Settings,
+    algorithm_of,
     make_env,
     make_model,
 )
 from benchmarks.paper.plots import report_directory, write_report
 from benchmarks.paper.tables import return_table, training_blocks, training_table
-from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import arrival_v0
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -152,7 +153,16 @@ def test_observation_shift_stores_the_next_observation_for_later_agents():
     assert not np.array_equal(obs[..., :width], next_obs[..., :width])
 
 
-def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "spec",
+    [
+        RunSpec("critic", "partial", 20, 0, buffer="single-stored", authors_bug=True),
+        # a RecurrentMATD3 learner: its checkpoint loads as RecurrentMATD3 with its policy delay
+        RunSpec("maddpg-delay2", "full", 20, 0),
+    ],
+    ids=["authors-replay", "policy-delay"],
+)
+def test_killed_run_resumes_to_the_uninterrupted_result(spec, tmp_path, monkeypatch):
     """A run killed after its first checkpoint, with the next chunk's log already written, resumes from
     that checkpoint and ends with the same curve, weights and evaluation as a run never stopped."""
     settings = Settings(
@@ -163,7 +173,6 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
         checkpoint_episodes=8,
         eval_episodes=20,
     )
-    spec = RunSpec("critic", "partial", 20, 0, buffer="single-stored", authors_bug=True)
     whole = training.train_run(spec, settings, tmp_path / "whole")
 
     real_save = training.save_checkpoint
@@ -191,9 +200,10 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
     columns = [c for c in curves[0].columns if not c.startswith("time/") or c == "time/episodes"]
     pd.testing.assert_frame_equal(curves[0][columns], curves[1][columns])
     models = [
-        RecurrentMADDPG.load(spec.directory(root, settings) / "model.zip")
+        algorithm_of(spec).load(spec.directory(root, settings) / "model.zip")
         for root in (tmp_path / "whole", tmp_path / "killed")
     ]
+    assert models[1].policy_delay == ARCHITECTURES[spec.arch].matd3_kwargs.get("policy_delay", 1)
     for a, b in zip(models[0].policy.state_dict().values(), models[1].policy.state_dict().values()):
         assert th.equal(a, b)
 

@@ -13,6 +13,8 @@
 * ``authors-bug``: the four learners with and without the authors' observation shift, authors' reward;
 * ``decisive``: the four learners (partial) and a full-observation MADDPG, authors' reward, 6,400 episodes,
   batches of 64 episodes, one update per episode;
+* ``decisive-delay2``: the decisive settings with the fixed-point probe's best setting (policy delay 2):
+  MADDPG under full observation and the recurrent actor under partial;
 * ``n-agents``: MADDPG and the recurrent critic with 3 and 4 agents, authors' reward;
 * ``all``: the three experiments of the paper, then its examples; ``report``: redraw only;
   ``references``: the scripted teams with 2-4 agents and the radial model's bounds

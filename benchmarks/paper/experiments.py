@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStac
 import sb3_rmaddpg
 from benchmarks.harness.archive import RunDir, finished_runs
 from benchmarks.paper.authors_bug import inject_observation_shift
-from sb3_rmaddpg import RecurrentMADDPG, make_arrival_vec_env
+from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.rmaddpg.paper import EPISODE_STEPS, PAPER_HYPERPARAMS
 
 MAX_STEPS = EPISODE_STEPS
@@ -40,6 +40,9 @@ class Architecture:
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     frame_stack: int = 1
     colour: str = "black"
+    #: RecurrentMATD3's own arguments (twin critics, multi-step targets) on top of the settings'; a learner
+    #: without them is RecurrentMADDPG, as every run before them was.
+    matd3_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 #: Colours as in the paper's Figure 2 (MADDPG red, R-MADDPG green, recurrent critic blue, actor orange).
@@ -58,6 +61,23 @@ ARCHITECTURES = {
     ),
     "rmaddpg-soft": Architecture(
         "R-MADDPG, soft stored actions", "LstmPolicy", {"stored_actions": "soft"}, colour="tab:olive"
+    ),
+    # The best setting of the fixed-point probe (benchmarks/results/fixed_point, 4 seeds: +0.4 ± 0.7 per
+    # episode over MADDPG, level with twin critics' +0.3 ± 0.5 and cheaper): actors and targets updated every
+    # second critic update, one critic, no target smoothing.
+    "maddpg-delay2": Architecture(
+        "MADDPG, policy delay 2",
+        "MlpPolicy",
+        {"n_critics": 1},
+        colour="tab:pink",
+        matd3_kwargs={"policy_delay": 2, "target_policy_noise": 0.0},
+    ),
+    "actor-delay2": Architecture(
+        "recurrent actor, policy delay 2",
+        "LstmPolicy",
+        {"recurrent_critic": False, "n_critics": 1},
+        colour="tab:brown",
+        matd3_kwargs={"policy_delay": 2, "target_policy_noise": 0.0},
     ),
 }
 
@@ -240,6 +260,9 @@ EXPERIMENTS: dict[str, list[Config]] = {
     ],
     "decisive": [Config(arch, "partial", 20) for arch in ("maddpg", "actor", "critic", "rmaddpg")]
     + [Config("maddpg", "full", 20)],
+    # The decisive comparison with the fixed-point probe's best setting: under full observation, how much of
+    # the waiting team's lead over straight MADDPG reaches; under partial, the best recurrent-actor learner.
+    "decisive-delay2": [Config("maddpg-delay2", "full", 20), Config("actor-delay2", "partial", 20)],
     "n-agents": [Config(arch, "partial", 20, n_agents=n) for n in (3, 4) for arch in ("maddpg", "critic")],
     # The partial-observation learners retrained with the replayed-history critic (results in
     # benchmarks/results/paper-critic-fix), and the stored action encodings.
@@ -250,7 +273,7 @@ EXPERIMENTS: dict[str, list[Config]] = {
 }
 #: Experiments run with the authors' reward (their code's, not the paper's equation), and their settings
 #: where they are not :data:`DEFAULT_SETTINGS`.
-ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "n-agents")
+ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "decisive-delay2", "n-agents")
 #: Experiments that exist for one reward only, which a report under the other leaves out (their
 #: configurations are also other experiments', whose runs it would show under their name): issue 11's
 #: reruns compare with the paper-reward runs, issue 13's are the authors' reward's.
@@ -259,7 +282,7 @@ EXPERIMENT_REWARDS = {
     "action-encoding": "paper",
     **dict.fromkeys(ORIGINAL_REWARD_EXPERIMENTS, "original"),
 }
-EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS}
+EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS, "decisive-delay2": DECISIVE_SETTINGS}
 #: The trained model whose episodes the examples figure shows (the paper's Figure 5: 50 messages).
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 
@@ -304,16 +327,21 @@ def make_env(spec: RunSpec, settings: Settings, n_envs: int, seed: int) -> VecEn
 def algorithm_kwargs(spec: RunSpec, settings: Settings) -> dict[str, Any]:
     """The settings' arguments with the run's replay option. Sequences shorter than an episode come in
     proportionally larger batches, so that every option trains on as many steps per update."""
-    kwargs = {**settings.algorithm_kwargs(), **BUFFERS[spec.buffer]}
+    kwargs = {**settings.algorithm_kwargs(), **BUFFERS[spec.buffer], **ARCHITECTURES[spec.arch].matd3_kwargs}
     if kwargs.get("sequence_length"):
         kwargs["batch_size"] = settings.batch_size * MAX_STEPS // kwargs["sequence_length"]
     return kwargs
 
 
-def make_model(spec: RunSpec, settings: Settings, device: str = "auto") -> RecurrentMADDPG:
+def algorithm_of(spec: RunSpec) -> type[RecurrentMATD3]:
+    """The run's algorithm class, which also loads its checkpoints."""
+    return RecurrentMATD3 if ARCHITECTURES[spec.arch].matd3_kwargs else RecurrentMADDPG
+
+
+def make_model(spec: RunSpec, settings: Settings, device: str = "auto") -> RecurrentMATD3:
     """The run's learner on its training envs, seeded with the run's seed, on ``device``."""
     arch = ARCHITECTURES[spec.arch]
-    model = RecurrentMADDPG(
+    model = algorithm_of(spec)(
         arch.policy,
         make_env(spec, settings, settings.n_envs, seed=spec.seed),
         policy_kwargs=arch.policy_kwargs,

@@ -34,11 +34,12 @@ from benchmarks.paper.experiments import (
     MAX_STEPS,
     RunSpec,
     Settings,
+    algorithm_of,
     make_env,
     make_model,
     run_config,
 )
-from sb3_rmaddpg import RecurrentMADDPG
+from sb3_rmaddpg import RecurrentMATD3
 from sb3_rmaddpg.common.utils import write_atomically
 
 #: Bumped when result.json changes meaning; runs without it are trained again.
@@ -90,7 +91,7 @@ def restore_env_state(env: VecEnv, state: dict[str, Any]) -> None:
         stack.stacked_obs = state["stacked_obs"]
 
 
-def save_checkpoint(model: RecurrentMADDPG, directory: Path, progress: dict[str, Any]) -> None:
+def save_checkpoint(model: RecurrentMATD3, directory: Path, progress: dict[str, Any]) -> None:
     """Write a complete checkpoint, then delete older ones (one counts once its state.json exists)."""
     checkpoint = directory / "checkpoint" / f"{model._episode_num:07d}"
     if checkpoint.exists():
@@ -114,10 +115,10 @@ def latest_checkpoint(directory: Path) -> Path | None:
 
 def load_checkpoint(
     checkpoint: Path, spec: RunSpec, settings: Settings, device: str = "auto"
-) -> tuple[RecurrentMADDPG, dict[str, Any]]:
+) -> tuple[RecurrentMATD3, dict[str, Any]]:
     """The model as it was when ``checkpoint`` was written, on envs in the same state, on ``device``."""
     env = make_env(spec, settings, settings.n_envs, seed=spec.seed)
-    model = RecurrentMADDPG.load(checkpoint / "model.zip", env=env, device=device, force_reset=False)
+    model = algorithm_of(spec).load(checkpoint / "model.zip", env=env, device=device, force_reset=False)
     model.load_replay_buffer(checkpoint / "replay_buffer.pkl")
     if spec.authors_bug:
         inject_observation_shift(model)
@@ -179,7 +180,7 @@ def train_run(spec: RunSpec, settings: Settings, root: Path, device: str = "auto
 
 
 def finish_run(
-    model: RecurrentMADDPG,
+    model: RecurrentMATD3,
     spec: RunSpec,
     settings: Settings,
     directory: Path,
