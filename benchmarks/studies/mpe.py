@@ -310,15 +310,10 @@ def early_command(args: argparse.Namespace) -> None:
     report(args.out / STUDY)
 
 
-MPE = Study(
-    STUDY,
-    __doc__.split("\n")[0],
-    list(TASKS),
-    list(LEARNERS),
-    train,
-    report,
-    commands={"early": early_command},
-)
+COMMANDS = {"early": early_command}
+
+
+MPE = Study(STUDY, __doc__.split("\n", 1)[0], list(TASKS), list(LEARNERS), train, report, commands=COMMANDS)
 
 if __name__ == "__main__":
     MPE.main()
