@@ -81,12 +81,15 @@ class ActionZero(RandomTeam):
 
     def __init__(self, action_space: Any) -> None:
         super().__init__(action_space, seed=0)
+        sample = action_space.sample()
+        self.zero = (
+            {agent: np.zeros_like(value) for agent, value in sample.items()}
+            if isinstance(sample, dict)
+            else np.zeros_like(sample)
+        )
 
     def joint_action(self) -> Any:
-        sample = self.action_space.sample()
-        if isinstance(sample, dict):
-            return {agent: np.zeros_like(value) for agent, value in sample.items()}
-        return np.zeros_like(sample)
+        return dict(self.zero) if isinstance(self.zero, dict) else self.zero
 
 
 def returns_of(policy: Any, task: str, episodes: int) -> np.ndarray:
