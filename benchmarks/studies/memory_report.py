@@ -34,6 +34,11 @@ from benchmarks.studies.memory import (
 MIN_GAP = 1.0
 
 
+def memory_can_pay(remember: float, memoryless_team: float) -> bool:
+    """Whether the remembering team beats the best memoryless team by more than :data:`MIN_GAP`."""
+    return remember - memoryless_team > MIN_GAP
+
+
 def task_rows(task: str, out: Path) -> dict[str, Any]:
     """Per learner: the finished seeds' greedy returns, curves and commits (packed or not)."""
     rows = {}
@@ -76,7 +81,7 @@ def task_table(
         if maddpg is not None and name != "maddpg":
             diff, diff_error = versus(row["returns"], maddpg["returns"])
             gap = remember - maddpg["returns"].mean()
-            share = diff / gap if gap > MIN_GAP and remember - memoryless > MIN_GAP else None
+            share = diff / gap if gap > MIN_GAP and memory_can_pay(remember, memoryless) else None
             entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=share)
             vs, closed = f"{diff:+.1f} ± {diff_error:.1f}", "no gap" if share is None else f"{share:.0%}"
         summary["learners"][name] = entry
@@ -128,7 +133,7 @@ def memory_verdict(rows: dict[str, Any], remember: float, memoryless_team: float
     if "maddpg" not in rows:
         return {"passed": passed, "lines": lines}
     gap = remember - rows["maddpg"]["returns"].mean()
-    if remember - memoryless_team <= MIN_GAP:
+    if not memory_can_pay(remember, memoryless_team):
         return {
             "passed": passed,
             "lines": [
