@@ -45,6 +45,11 @@ class Architecture:
     matd3_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
+#: The best setting of the fixed-point probe (benchmarks/results/fixed_point, 4 seeds: +0.4 ± 0.7 per episode
+#: over MADDPG, level with twin critics' +0.3 ± 0.5 and cheaper): actors and targets updated every second
+#: critic update, no target smoothing (with one critic, in the architectures' policy_kwargs).
+DELAY2: dict[str, Any] = {"policy_delay": 2, "target_policy_noise": 0.0}
+
 #: Colours as in the paper's Figure 2 (MADDPG red, R-MADDPG green, recurrent critic blue, actor orange).
 ARCHITECTURES = {
     "maddpg": Architecture("MADDPG", "MlpPolicy", colour="tab:red"),
@@ -62,22 +67,20 @@ ARCHITECTURES = {
     "rmaddpg-soft": Architecture(
         "R-MADDPG, soft stored actions", "LstmPolicy", {"stored_actions": "soft"}, colour="tab:olive"
     ),
-    # The best setting of the fixed-point probe (benchmarks/results/fixed_point, 4 seeds: +0.4 ± 0.7 per
-    # episode over MADDPG, level with twin critics' +0.3 ± 0.5 and cheaper): actors and targets updated every
-    # second critic update, one critic, no target smoothing.
+    # The best setting of the fixed-point probe (:data:`DELAY2`).
     "maddpg-delay2": Architecture(
         "MADDPG, policy delay 2",
         "MlpPolicy",
         {"n_critics": 1},
         colour="tab:pink",
-        matd3_kwargs={"policy_delay": 2, "target_policy_noise": 0.0},
+        matd3_kwargs=DELAY2,
     ),
     "actor-delay2": Architecture(
         "recurrent actor, policy delay 2",
         "LstmPolicy",
         {"recurrent_critic": False, "n_critics": 1},
         colour="tab:brown",
-        matd3_kwargs={"policy_delay": 2, "target_policy_noise": 0.0},
+        matd3_kwargs=DELAY2,
     ),
 }
 
