@@ -22,6 +22,10 @@ return is the team's: the sum over steps of the mean over agents of their reward
 optimise). Each curve point records the steps that really ran (``learn`` rounds each call up to whole
 rollouts of 16 envs x 100 steps), the training seconds so far and the process's resident memory, so that
 each run is also the measure of whether time per step and memory stay flat over 2M steps.
+
+The report adds the field's own learners (:data:`PEERS`), run beside ours by their own code and settings in
+their own virtual environments (``run`` never trains them) and evaluated on the same fixed episodes: EPyMARL's
+MADDPG by :mod:`benchmarks.speed.epymarl_maddpg`, into ``raw/<task>/epymarl-maddpg/seed<k>/``.
 """
 
 import time
@@ -65,6 +69,13 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     "rmaddpg-gru": ("R-MADDPG, GRU cells", "tab:cyan", RecurrentMADDPG, "LstmPolicy", {"rnn_type": "gru"}),
     "rmatd3": ("RecurrentMATD3", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
 }
+#: learner -> (label, colour) of the field's learners that the report shows beside ours: run by their own
+#: code (the module named in the docstring), whose ``result.json`` has this study's shape.
+PEERS: dict[str, tuple[str, str]] = {
+    "epymarl-maddpg": ("EPyMARL's MADDPG (GRU, peer)", "tab:orange"),
+}
+#: learner -> (label, colour) of every row of the report: ours, then the peers.
+ROWS: dict[str, tuple[str, str]] = {**{name: entry[:2] for name, entry in LEARNERS.items()}, **PEERS}
 
 
 def make_model(learner: str, task: str, seed: int) -> RecurrentMATD3:
@@ -151,6 +162,13 @@ def save_resources(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
     plt.close(fig)
 
 
+def code_of(result: dict[str, Any]) -> str:
+    """The code behind a result: this repository's commit, and a peer's repository and commit beside it."""
+    peer = result.get("peer")
+    code = str(result.get("code"))
+    return f"{code} ({peer['repository']}@{str(peer['commit'])[:7]})" if peer else code
+
+
 def report(out: Path) -> None:
     """``results.md``, ``summary.json`` and ``curves.png`` (one panel per task) from the finished runs."""
     out.mkdir(parents=True, exist_ok=True)
@@ -162,7 +180,10 @@ def report(out: Path) -> None:
         f"`{FIELD_KWARGS}` for {STEPS:,} env steps; greedy return on {EVAL_EPISODES} fixed episodes, per "
         "seed and mean ± standard error over seeds (scripted and random teams: ± over episodes). *Share* is "
         "the way from the uninformed scripted team to the informed one (0 = uninformed, 1 = informed); "
-        "*to midpoint* the steps of the first curve point (100 fixed episodes) at or above their midpoint.",
+        "*to midpoint* the steps of the first curve point (100 fixed episodes) at or above their midpoint. "
+        "Peers (*peer* rows) run their own code at their own settings (`benchmarks/speed/epymarl_maddpg.py` "
+        "for EPyMARL's MADDPG: its `maddpg.yaml`, one env; each `result.json`'s `peer` names the commit, "
+        "the settings and the few changed) and are evaluated here on the same episodes, greedy as ours.",
         "",
     ]
     summary: dict[str, Any] = {}
@@ -171,7 +192,7 @@ def report(out: Path) -> None:
         references = reference_returns(task, out.parent)
         informed, uninformed = (float(references[name].mean()) for name in REFERENCE_TEAMS[task])
         midpoint = (informed + uninformed) / 2
-        results = task_results(out, task, LEARNERS)
+        results = task_results(out, task, ROWS)
         lines += [
             f"## {task}",
             "",
@@ -195,9 +216,9 @@ def report(out: Path) -> None:
             per_seed = ", ".join(f"{v:.1f}" for v in values)
             shares = ", ".join(f"{s:.0%}" for s in share)
             reached = ", ".join("-" if s is None else f"{s:,}" for s in reach)
-            commits = ", ".join(sorted({str(r.get("code")) for r in runs}))
+            commits = ", ".join(sorted({code_of(r) for r in runs}))
             lines.append(
-                f"| {LEARNERS[name][0]} | {over_seeds(mean, error, len(runs))} | {per_seed} | {shares} | "
+                f"| {ROWS[name][0]} | {over_seeds(mean, error, len(runs))} | {per_seed} | {shares} | "
                 f"{reached} | {np.median(entries[name]['train_s']):.0f} | {commits} |"
             )
         lines += reference_rows(references, 5)
@@ -207,17 +228,14 @@ def report(out: Path) -> None:
             "references": {name: float(values.mean()) for name, values in references.items()},
             "midpoint": midpoint,
         }
-        curves = {
-            name: Curves(LEARNERS[name][0], LEARNERS[name][1], [r["curve"] for r in runs])
-            for name, runs in results.items()
-        }
+        curves = {name: Curves(*ROWS[name], [r["curve"] for r in runs]) for name, runs in results.items()}
         panels.append((task, curves, summary[task]["references"]))
     save_curves(panels, f"greedy return ({CURVE_EPISODES} fixed episodes)", out / "curves.png")
     lines += ["![curves](curves.png)", ""]
     runs = {
         f"{task} {name} seed {run['run']['seed']}": run["curve"]
         for task in TASKS
-        for name, found in task_results(out, task, LEARNERS).items()
+        for name, found in task_results(out, task, ROWS).items()
         for run in found
     }
     if runs:
