@@ -170,29 +170,59 @@ KILLED_AFTER_ASK = textwrap.dedent(
 )
 
 
+def storage_url(kind: str, tmp_path: Path) -> str:
+    return str(tmp_path / "journal.log") if kind == "journal" else f"sqlite:///{tmp_path / 'study.db'}"
+
+
 @pytest.mark.parametrize("kind", ["journal", "sqlite"])
-def test_a_worker_killed_after_ask_leaves_no_orphan(
-    kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    url = str(tmp_path / "journal.log") if kind == "journal" else f"sqlite:///{tmp_path / 'study.db'}"
+def test_a_worker_killed_right_after_ask_is_known_dead_at_once(kind: str, tmp_path: Path) -> None:
+    """The worker is recorded in the write that creates the trial: killed before its objective ran, it
+    leaves a trial the next worker fails and retries at once, without a grace period to wait out."""
+    url = storage_url(kind, tmp_path)
     common = [*TINY_SPREAD, "--storage", url, "--study-name", "s", "--max-total-trials", "2"]
-    killed = subprocess.run(
+    killed = subprocess.Popen(
         [sys.executable, "-c", KILLED_AFTER_ASK, *common, "--log-folder", str(tmp_path / "killed")],
-        capture_output=True,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=300,
     )
-    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    _, stderr = killed.communicate(timeout=300)
+    assert killed.returncode == -signal.SIGKILL, stderr[-3000:]
     study = optuna.load_study(study_name="s", storage=make_storage(url))
     (orphan,) = study.trials
-    assert orphan.state == TrialState.RUNNING and "pid" not in orphan.user_attrs  # the window was hit
-    assert fail_orphaned_trials(study) == []  # within the grace period it may still be a live worker's
+    assert orphan.state == TrialState.RUNNING and orphan.params == {}  # killed before it sampled
+    assert orphan.user_attrs["pid"] == killed.pid
+    if kind == "sqlite":  # Optuna's first heartbeat, so that another host's worker finds it stale too
+        from optuna.storages._rdb import models
 
-    monkeypatch.setattr(utils, "ORPHAN_GRACE_SECONDS", 0.5)
-    time.sleep(0.6)
+        rdb = study._storage._backend  # type: ignore[attr-defined]
+        with rdb.scoped_session() as session:
+            assert models.TrialHeartbeatModel.where_trial_id(orphan._trial_id, session) is not None
+
     study, out = quietly(tune.main, [*common, "--n-trials", "5", "--log-folder", str(tmp_path / "next")])
     assert "Marked FAIL the trials of exited workers: [0]" in out
     assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
-    assert (
-        study.trials[0].user_attrs["fail_reason"] == "orphaned: no worker recorded within 0.5 s of its start"
-    )
+    assert study.trials[0].user_attrs["fail_reason"].startswith(f"orphaned: its worker (pid {killed.pid} on ")
+    assert study.trials[1].system_attrs["failed_trial"] == 0  # the retry, run first
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used with Study.optimize")
+@pytest.mark.parametrize("kind", ["journal", "sqlite"])
+def test_a_trial_without_a_recorded_worker_is_orphaned_after_the_grace(
+    kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A RUNNING trial no zoo storage made (so no worker recorded) may be a live worker's until
+    :data:`~sb3_rmaddpg.zoo.utils.ORPHAN_GRACE_SECONDS` have passed, then is failed and retried."""
+    study = optuna.create_study(study_name="s", storage=make_storage(storage_url(kind, tmp_path)))
+    study.add_trial(optuna.trial.create_trial(state=TrialState.RUNNING))
+    assert "pid" not in study.trials[0].user_attrs
+    assert fail_orphaned_trials(study) == []
+
+    monkeypatch.setattr(utils, "ORPHAN_GRACE_SECONDS", 0.5)
+    time.sleep(0.6)
+    assert fail_orphaned_trials(study) == [0]
+    assert [t.state for t in study.trials] == [TrialState.FAIL, TrialState.WAITING]
+    reason = study.trials[0].user_attrs["fail_reason"]
+    assert reason == "orphaned: no worker recorded within 0.5 s of its start"
+
+    taken = study.ask()  # the retry, taken from the queue: its worker recorded as it is
+    assert taken.number == 1 and study.trials[1].user_attrs["pid"] == os.getpid()

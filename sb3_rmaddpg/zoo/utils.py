@@ -10,7 +10,7 @@ import socket
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +24,7 @@ import yaml
 from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend
-from optuna.trial import TrialState
+from optuna.trial import FrozenTrial, TrialState
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_rmaddpg import MADDPG, RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env, make_multiagent_vec_env
@@ -62,9 +62,11 @@ GRACE_BEATS = 3
 #: one kill is bad luck; params whose every try kills the worker (out of memory, say) are not retried
 #: for ever.
 MAX_RETRY = 2
-#: Seconds a RUNNING trial may go without a recorded worker (host and pid, written a moment after
-#: Optuna creates it) before any worker fails it as orphaned: the worker died in between. Compared
-#: with the trial's start time, so on several machines their clocks must agree to well within this.
+#: Seconds a RUNNING trial may go without a recorded worker before any worker fails it as orphaned. The
+#: zoo's storages record the worker in the write that makes a trial RUNNING, so only a trial made by
+#: other code, or a worker killed between taking a WAITING trial and recording itself (one write
+#: later), lacks one. Compared with the trial's start time, so on several machines their clocks must
+#: agree to well within this.
 ORPHAN_GRACE_SECONDS = 60
 
 
@@ -281,7 +283,8 @@ def make_storage(
     RDB storages get Optuna's heartbeat, so a killed worker's trial becomes FAIL on any host after
     :data:`GRACE_BEATS` silent beats (timed by the database's clock), and is retried (:func:`retry_trial`);
     a journal file has no heartbeat in Optuna, which :func:`journal_heartbeat` and
-    :func:`fail_orphaned_trials` make up for.
+    :func:`fail_orphaned_trials` make up for. Both record each trial's worker as it starts
+    (:class:`WorkerRDBStorage`, :class:`WorkerJournalStorage`).
 
     :raises SystemExit: naming ``--storage`` (its password hidden) when it cannot be opened
     """
@@ -289,14 +292,14 @@ def make_storage(
         if "://" in storage:
             with warnings.catch_warnings():  # the heartbeat is experimental in Optuna, and needed here
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return RDBStorage(
+                return WorkerRDBStorage(
                     storage,
                     heartbeat_interval=heartbeat_interval,
                     grace_period=GRACE_BEATS * heartbeat_interval,
                     **{_STALE_CALLBACK: functools.partial(retry_trial, max_retry=max_retry)},
                 )
         Path(storage).parent.mkdir(parents=True, exist_ok=True)
-        return JournalStorage(JournalFileBackend(storage))
+        return WorkerJournalStorage(JournalFileBackend(storage), heartbeat_interval)
     except Exception as error:  # SQLAlchemy's, the driver's or the filesystem's: all say "cannot open"
         reason = str(getattr(error, "orig", None) or error).strip().splitlines()[0]
         raise SystemExit(
@@ -304,10 +307,70 @@ def make_storage(
         ) from None
 
 
-def record_worker(trial: optuna.Trial) -> None:
-    """Note which process runs the trial, for :func:`fail_orphaned_trials` and for the report."""
-    trial.set_user_attr("host", socket.gethostname())
-    trial.set_user_attr("pid", os.getpid())
+class _RecordsWorker:
+    """A storage that records which process runs a trial (user attrs ``host`` and ``pid``) as the trial
+    becomes RUNNING, for :func:`fail_orphaned_trials` and the report.
+
+    Recorded by the objective instead, a worker killed between Optuna's ``ask`` (which makes the trial
+    RUNNING, then samples) and that record left a trial no worker could tell from a live one until
+    :data:`ORPHAN_GRACE_SECONDS` had passed, and a restart that finished sooner ended with it RUNNING
+    and holding a place under ``--max-total-trials``. A new trial gets the record in the write that
+    creates it; a WAITING trial (a retry) one write after it is taken.
+    """
+
+    def _worker_attrs(self) -> dict[str, Any]:
+        return {"host": socket.gethostname(), "pid": os.getpid()}
+
+    def _started(self, trial_id: int) -> None:
+        """What else the storage records as this process starts a trial."""
+
+    def _running_template(self, template_trial: FrozenTrial | None) -> FrozenTrial | None:
+        """The trial ``ask`` creates (no template: RUNNING, nothing set), with this process recorded."""
+        if template_trial is not None:  # add_trial's: a finished or WAITING trial, run by no one here
+            return template_trial
+        return optuna.trial.create_trial(state=TrialState.RUNNING, user_attrs=self._worker_attrs())
+
+    def set_trial_state_values(
+        self, trial_id: int, state: TrialState, values: Sequence[float] | None = None
+    ) -> bool:
+        taken = super().set_trial_state_values(trial_id, state=state, values=values)  # type: ignore[misc]
+        if taken and state == TrialState.RUNNING:  # a WAITING trial, taken by this process
+            for key, value in self._worker_attrs().items():
+                self.set_trial_user_attr(trial_id, key, value)  # type: ignore[attr-defined]
+            self._started(trial_id)
+        return taken
+
+
+class WorkerJournalStorage(_RecordsWorker, JournalStorage):
+    """A journal file whose trials record their worker, and a first heartbeat with the worker's interval
+    (:func:`journal_heartbeat` beats on), from the moment they are RUNNING."""
+
+    def __init__(self, backend: JournalFileBackend, heartbeat_interval: int = HEARTBEAT_INTERVAL) -> None:
+        super().__init__(backend)
+        self.heartbeat_interval = heartbeat_interval
+
+    def _worker_attrs(self) -> dict[str, Any]:
+        beat = {"heartbeat": time.time(), "heartbeat_interval": self.heartbeat_interval}
+        return {**super()._worker_attrs(), **beat}
+
+    def create_new_trial(self, study_id: int, template_trial: FrozenTrial | None = None) -> int:
+        return super().create_new_trial(study_id, self._running_template(template_trial))
+
+
+class WorkerRDBStorage(_RecordsWorker, RDBStorage):
+    """An RDB storage whose trials record their worker from the moment they are RUNNING, and Optuna's
+    first heartbeat right after (without it, a trial whose worker died before its heartbeat thread
+    started is never stale to Optuna, and on another host never orphaned to the zoo)."""
+
+    def _started(self, trial_id: int) -> None:
+        self.record_heartbeat(trial_id)
+
+    def _create_new_trial(self, study_id: int, template_trial: FrozenTrial | None = None) -> FrozenTrial:
+        # what the _CachedStorage Optuna wraps every RDB storage in calls, not create_new_trial
+        trial = super()._create_new_trial(study_id, self._running_template(template_trial))
+        if template_trial is None:
+            self._started(trial._trial_id)
+        return trial
 
 
 @contextmanager
@@ -408,9 +471,9 @@ def fail_orphaned_trials(study: optuna.Study, max_retry: int = MAX_RETRY) -> lis
 
     Optuna's heartbeat does this for RDB storages (across machines, after a grace period, retrying
     through the storage's callback) once a trial has beaten. Here, on every storage, a trial is orphaned
-    when the process recorded by :func:`record_worker` ran on this host and has exited (at once, without
-    waiting for a grace period), or when no process was recorded :data:`ORPHAN_GRACE_SECONDS` after its
-    start (killed between Optuna's ``ask`` and the record); on a journal file, also when its
+    when the process recorded by the storage (:class:`WorkerJournalStorage`, :class:`WorkerRDBStorage`)
+    ran on this host and has exited (at once, without waiting for a grace period), or when no process
+    was recorded :data:`ORPHAN_GRACE_SECONDS` after its start; on a journal file, also when its
     :func:`journal_heartbeat` has been silent for :data:`GRACE_BEATS` beats (a worker on any host).
     Of two workers failing one trial at once, the storage lets one succeed: only that one retries it.
 

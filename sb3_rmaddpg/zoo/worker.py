@@ -31,7 +31,6 @@ from sb3_rmaddpg.zoo.utils import (
     journal_heartbeat,
     make_model,
     make_storage,
-    record_worker,
     retried_number,
     set_num_threads,
 )
@@ -48,7 +47,6 @@ class Objective:
         self.numbers: list[int] = []
 
     def __call__(self, trial: optuna.Trial) -> float:
-        record_worker(trial)  # first: until then, only the grace period tells an orphan from a live trial
         self.numbers.append(trial.number)
         check_room(trial, self.args.max_total_trials)
         try:
