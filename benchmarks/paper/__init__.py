@@ -15,6 +15,8 @@
   batches of 64 episodes, one update per episode;
 * ``decisive-delay2``: the decisive settings with the fixed-point probe's best setting (policy delay 2):
   MADDPG under full observation and the recurrent actor under partial;
+* ``decisive-state``: the decisive settings with critics that see the env's state, under partial
+  observation: R-MADDPG with GRU cells and the recurrent actor with a state MLP critic;
 * ``n-agents``: MADDPG and the recurrent critic with 3 and 4 agents, authors' reward;
 * ``all``: the three experiments of the paper, then its examples; ``report``: redraw only;
   ``references``: the scripted teams with 2-4 agents and the radial model's bounds

@@ -82,6 +82,20 @@ ARCHITECTURES = {
         colour="tab:brown",
         matd3_kwargs=DELAY2,
     ),
+    # Critics handed the env's state (docs/guide/state.rst): the MAPPO recipe, and R-MADDPG with GRU cells,
+    # the best recurrent learner with a state critic on the memory study's first-step task.
+    "actor-state": Architecture(
+        "recurrent actor, state MLP critic",
+        "LstmPolicy",
+        {"recurrent_critic": False, "critic_input": "state"},
+        colour="gold",
+    ),
+    "rmaddpg-gru-state": Architecture(
+        "R-MADDPG, GRU cells, state critic",
+        "LstmPolicy",
+        {"rnn_type": "gru", "critic_input": "state"},
+        colour="darkcyan",
+    ),
 }
 
 #: Replay options compared on R-MADDPG: whole episodes (the default) or 25-step sequences whose
@@ -240,7 +254,9 @@ class Config:
 #: The experiments of the paper's Section 5.2 (Figures 2-4), plus the buffer comparison.
 EXPERIMENTS: dict[str, list[Config]] = {
     "observability": [
-        Config(arch, observability, 20) for observability in ("full", "partial") for arch in ARCHITECTURES
+        Config(arch, observability, 20)
+        for observability in ("full", "partial")
+        for arch in ("maddpg", "maddpg-fs4", "actor", "critic", "rmaddpg")
     ],
     "maddpg-budget": [Config("maddpg", "partial", b) for b in (20, 50, 100, 200)]
     + [Config("rmaddpg", "partial", 20)],
@@ -266,6 +282,9 @@ EXPERIMENTS: dict[str, list[Config]] = {
     # The decisive comparison with the fixed-point probe's best setting: under full observation, how much of
     # the waiting team's lead over straight MADDPG reaches; under partial, the best recurrent-actor learner.
     "decisive-delay2": [Config("maddpg-delay2", "full", 20), Config("actor-delay2", "partial", 20)],
+    # Does a critic that sees the state (both agents' goals and positions, the channel) let a recurrent
+    # learner beat walking straight under partial observation?
+    "decisive-state": [Config("rmaddpg-gru-state", "partial", 20), Config("actor-state", "partial", 20)],
     "n-agents": [Config(arch, "partial", 20, n_agents=n) for n in (3, 4) for arch in ("maddpg", "critic")],
     # The partial-observation learners retrained with the replayed-history critic (results in
     # benchmarks/results/paper-critic-fix), and the stored action encodings.
@@ -276,7 +295,7 @@ EXPERIMENTS: dict[str, list[Config]] = {
 }
 #: Experiments run with the authors' reward (their code's, not the paper's equation), and their settings
 #: where they are not :data:`DEFAULT_SETTINGS`.
-ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "decisive-delay2", "n-agents")
+ORIGINAL_REWARD_EXPERIMENTS = ("authors-bug", "decisive", "decisive-delay2", "decisive-state", "n-agents")
 #: Experiments that exist for one reward only, which a report under the other leaves out (their
 #: configurations are also other experiments', whose runs it would show under their name): issue 11's
 #: reruns compare with the paper-reward runs, issue 13's are the authors' reward's.
@@ -285,7 +304,7 @@ EXPERIMENT_REWARDS = {
     "action-encoding": "paper",
     **dict.fromkeys(ORIGINAL_REWARD_EXPERIMENTS, "original"),
 }
-EXPERIMENT_SETTINGS = {"decisive": DECISIVE_SETTINGS, "decisive-delay2": DECISIVE_SETTINGS}
+EXPERIMENT_SETTINGS = dict.fromkeys(("decisive", "decisive-delay2", "decisive-state"), DECISIVE_SETTINGS)
 #: The trained model whose episodes the examples figure shows (the paper's Figure 5: 50 messages).
 EXAMPLES_CONFIG = Config("rmaddpg", "partial", 50)
 

@@ -43,7 +43,7 @@ CURVE_COLUMNS = {
     "rollout/ep_rew_mean": "return",
 }
 #: Experiments drawn in the authors' units beside ours, with the return-first table.
-UNIT_EXPERIMENTS = ("authors-bug", "decisive", "decisive-delay2", "n-agents")
+UNIT_EXPERIMENTS = ("authors-bug", "decisive", "decisive-delay2", "decisive-state", "n-agents")
 MEASURE_TITLES = {"team_dist": "team distance per step", "team_diff": "difference per step"}
 #: Seeds of the example episodes: three starts of the evaluation range, fixed so the figure is reproducible.
 EXAMPLE_SEEDS = (1_000_001, 1_000_002, 1_000_003)
