@@ -206,6 +206,12 @@ def test_the_memory_verdict_needs_both_margins_and_half_the_gap():
         "rmaddpg": row(-100, -160, -40),  # closes 64% on average, but beats stacked frames by 60 ± 35 only
     }
     assert memory_verdict(rows, remember=-60.0)["passed"] == ["actor"]
+    # the stricter bar: 80% of the gap on every seed, not only on average
+    steady = {"rmaddpg-gru-state": row(-71, -72, -70), "rmaddpg-state": row(-60, -60, -100)}  # 90%; 88%
+    verdict = memory_verdict({**rows, **steady}, remember=-60.0)
+    assert verdict["passed"] == ["actor", "rmaddpg-gru-state", "rmaddpg-state"]
+    assert verdict["every_seed"] == ["rmaddpg-gru-state"]  # the other's third seed closes 64%
+    assert "every seed: **R-MADDPG, GRU cells, state critic**" in verdict["lines"][-1]
     assert memory_verdict({"actor": row(-100, -101)}, remember=-60.0)["passed"] == []
     no_gap = memory_verdict(rows, remember=-170.0)  # where memory cannot pay, nobody passes
     assert no_gap["passed"] == [] and "cannot pay" in no_gap["lines"][0]

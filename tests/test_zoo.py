@@ -571,3 +571,16 @@ def test_the_mpe2_entries_load_and_run_a_few_steps(tmp_path: Path) -> None:
         ("rmaddpg", "mpe2.simple_speaker_listener_v4"),
         ("rmatd3", "mpe2.simple_speaker_listener_v4"),
     } <= set(found)
+
+
+def test_the_zoos_speaker_listener_entry_is_the_field_studys_setting() -> None:
+    """``python -m zoo.train --algo rmaddpg --env mpe2.simple_speaker_listener_v4`` trains what the field
+    study measured: its learner, envs and settings, for no more than the study's steps."""
+    from benchmarks.studies import field
+
+    hyperparams, entry = read_hyperparams("rmaddpg", "mpe2.simple_speaker_listener_v4")
+    assert entry == "mpe2.simple_speaker_listener_v4"
+    _, _, algorithm, policy, policy_kwargs = field.LEARNERS["rmaddpg"]
+    assert ALGOS["rmaddpg"] is algorithm and hyperparams.pop("policy") == policy and not policy_kwargs
+    assert hyperparams.pop("n_envs") == field.N_ENVS and hyperparams.pop("n_timesteps") <= field.STEPS
+    assert hyperparams == field.FIELD_KWARGS

@@ -40,6 +40,9 @@ from benchmarks.studies.memory import (
 
 #: A remembering team less than this much above MADDPG leaves no gap for memory to close.
 MIN_GAP = 1.0
+#: The share of MADDPG's gap that a learner that passes must close on every seed, not only on average, to
+#: count as remembering reliably (issue 34's goal for first-step).
+EVERY_SEED_BAR = 0.8
 
 
 def memory_can_pay(remember: float, memoryless_team: float) -> bool:
@@ -78,7 +81,8 @@ def task_table(
     lines = [
         f"## {TASKS[task].label} (`{task}`, {TASKS[task].steps:,} steps)",
         "",
-        "| learner | greedy return | seeds | vs MADDPG (seeds) | gap to remembering team closed | train s |",
+        "| learner | greedy return | seeds | vs MADDPG (seeds) | gap to remembering team closed (per seed) "
+        "| train s |",
         "|---|---|---|---|---|---|",
     ]
     summary: dict[str, Any] = {"references": {}, "learners": {}}
@@ -90,10 +94,15 @@ def task_table(
             diff, diff_error = versus(row["returns"], maddpg["returns"])
             gap = remember - maddpg["returns"].mean()
             share = diff / gap if gap > MIN_GAP and memory_can_pay(remember, memoryless) else None
-            entry.update(vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=share)
+            per_seed = None if share is None else ((row["returns"] - maddpg["returns"].mean()) / gap).tolist()
+            entry.update(
+                vs_maddpg=diff, vs_maddpg_se=diff_error, gap_closed=share, gap_closed_per_seed=per_seed
+            )
             # one seed has no spread of its own: its difference carries no error bar
             vs = f"{diff:+.1f} ± {diff_error:.1f}" if len(row["returns"]) > 1 else f"{diff:+.1f}"
-            closed = "no gap" if share is None else f"{share:.0%}"
+            closed = (
+                "no gap" if per_seed is None else f"{share:.0%} ({', '.join(f'{v:.0%}' for v in per_seed)})"
+            )
         summary["learners"][name] = entry
         seeds = len(row["returns"])
         lines.append(
@@ -170,7 +179,11 @@ def memory_verdict(rows: dict[str, Any], remember: float, memoryless_team: float
         f"Beat MADDPG and MADDPG on stacked frames by more than 2 standard errors and closed at least half "
         f"of the gap to the remembering team: **{labels}**."
     )
-    return {"passed": passed, "lines": lines}
+    maddpg = rows["maddpg"]["returns"].mean()
+    every_seed = [name for name in passed if ((rows[name]["returns"] - maddpg) / gap >= EVERY_SEED_BAR).all()]
+    labels = ", ".join(LEARNERS[name].label for name in every_seed) or "none"
+    lines.append(f"Of those, closed at least {EVERY_SEED_BAR:.0%} of the gap on every seed: **{labels}**.")
+    return {"passed": passed, "every_seed": every_seed, "lines": lines}
 
 
 def plot_curves(task: str, rows: dict[str, Any], references: dict[str, np.ndarray], path: Path) -> None:
