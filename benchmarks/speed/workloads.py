@@ -4,6 +4,7 @@ package's defaults (the paper's, :data:`~sb3_rmaddpg.rmaddpg.paper.PAPER_HYPERPA
 defaults, unless a command's settings say otherwise.
 """
 
+import inspect
 import json
 import os
 import subprocess
@@ -19,7 +20,9 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from benchmarks.harness.evaluation import mean_and_error, over_seeds, versus
 from benchmarks.speed.agilerl_maddpg import (
+    MODES,
     RETURN_WINDOW,
     SPREAD_BATCH,
     SPREAD_BUFFER,
@@ -27,7 +30,9 @@ from benchmarks.speed.agilerl_maddpg import (
     SPREAD_STARTS,
     TRAIN_FREQ,
     Actor,
-    evaluate,
+    Policy,
+    evaluate_modes,
+    jsonable,
 )
 from benchmarks.speed.harness import (
     ROOT,
@@ -194,6 +199,10 @@ def thread_window(model: RecurrentMADDPG, threads: int, steps: int) -> Record:
 
 AGILERL_PYTHON = Path(os.environ.get("AGILERL_PYTHON", "/tmp/agvenv/bin/python"))
 SKIPPED = "skipped: AgileRL not installed"
+#: The rates both learners take at the shared settings: the paper's (RecurrentMADDPG's defaults).
+RATES = ("learning_rate", "gamma", "tau")
+#: The env id our zoo reads its hyperparameters for: it has no entry of its own, so the file's ``default``.
+SPREAD_ZOO_ENV = "mpe2.simple_spread_v4"
 
 
 def agilerl_missing() -> str | None:
@@ -206,12 +215,23 @@ def agilerl_missing() -> str | None:
     return None if check.returncode == 0 else f"{SKIPPED} ({check.stderr.strip().splitlines()[-1]})"
 
 
-def run_agilerl(steps: int, seed: int, n_envs: int = 1, warmup: int = 0, **flags: Any) -> Record:
-    """:func:`benchmarks.speed.agilerl_maddpg.train` in AgileRL's interpreter; its JSON record."""
+def run_agilerl(
+    steps: int,
+    seed: int,
+    n_envs: int | None = 1,
+    warmup: int = 0,
+    settings: str = "shared",
+    **flags: Any,
+) -> Record:
+    """:func:`benchmarks.speed.agilerl_maddpg.train` in AgileRL's interpreter at ``settings`` (``shared``:
+    with our rates, ``n_envs`` envs; ``own``: AgileRL's defaults, ``n_envs`` None for theirs); its JSON
+    record."""
     command = [str(AGILERL_PYTHON), "-m", "benchmarks.speed.agilerl_maddpg", "--steps", str(steps)]
-    command += ["--seed", str(seed), "--n-envs", str(n_envs), "--warmup", str(warmup)]
-    # the paper's rates for both learners; AgileRL's interpreter cannot import this package
-    flags |= {key: PAPER_HYPERPARAMS[key] for key in ("learning_rate", "gamma", "tau")}
+    command += ["--seed", str(seed), "--warmup", str(warmup), "--settings", settings]
+    if n_envs is not None:
+        command += ["--n-envs", str(n_envs)]
+    if settings == "shared":  # the paper's rates for both learners; AgileRL's interpreter cannot import them
+        flags |= {key: PAPER_HYPERPARAMS[key] for key in RATES}
     for flag, value in flags.items():
         if value is True:
             command.append(f"--{flag.replace('_', '-')}")
@@ -223,30 +243,132 @@ def run_agilerl(steps: int, seed: int, n_envs: int = 1, warmup: int = 0, **flags
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def ours_model(
-    n_envs: int, seed: int, learning_starts: int, subprocess_envs: bool = False
-) -> RecurrentMADDPG:
-    """RecurrentMADDPG at AgileRL's settings: sequences of one step make ``batch_size`` count transitions;
-    with ``n_envs`` envs ``train_freq`` counts vector steps as AgileRL's ``learn_step // num_envs``."""
+def ours_hyperparams(settings: str, n_envs: int = 1) -> dict[str, Any]:
+    """RecurrentMADDPG's arguments (``policy`` and ``n_envs`` among them) at ``settings``.
+
+    ``own``: our zoo's entry for simple_spread (``sb3_rmaddpg/zoo/hyperparams/rmaddpg.yml``: it has none, so
+    its ``default``, what ``python -m sb3_rmaddpg.zoo.train --env mpe2.simple_spread_v4`` trains with) less
+    its budget; the rest are the package's defaults. ``shared``: AgileRL's shared settings
+    (:func:`benchmarks.speed.agilerl_maddpg.agilerl_settings`): sequences of one step make ``batch_size``
+    count transitions, and with ``n_envs`` envs ``train_freq`` counts vector steps as AgileRL's
+    ``learn_step // num_envs``.
+
+    :raises ValueError: for settings other than ``own`` and ``shared``
+    """
+    if settings == "own":
+        from sb3_rmaddpg.zoo.utils import RUN_KEYS, read_hyperparams
+
+        entry, _ = read_hyperparams("rmaddpg", SPREAD_ZOO_ENV)
+        return {key: value for key, value in entry.items() if key not in RUN_KEYS - {"n_envs"}}
+    if settings == "shared":
+        return {
+            "policy": "MlpPolicy",
+            "n_envs": n_envs,
+            "batch_size": SPREAD_BATCH,
+            "sequence_length": 1,
+            "buffer_size": SPREAD_BUFFER,
+            "learning_starts": SPREAD_STARTS,
+            "policy_kwargs": {"net_arch": [64], "lstm_hidden_size": 64},
+            "stats_window_size": RETURN_WINDOW,
+            "train_freq": max(TRAIN_FREQ // n_envs, 1),
+            **{key: PAPER_HYPERPARAMS[key] for key in RATES},
+        }
+    raise ValueError(f"settings {settings!r}: expected 'own' or 'shared'")
+
+
+def build_ours(hyperparams: dict[str, Any], seed: int, subprocess_envs: bool = False) -> RecurrentMADDPG:
+    """RecurrentMADDPG on simple_spread (``SPREAD_ENV``, both sides' env) at ``hyperparams``
+    (:func:`ours_hyperparams`)."""
     from mpe2 import simple_spread_v4
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
+    kwargs = dict(hyperparams)
     return RecurrentMADDPG(
-        "MlpPolicy",
+        kwargs.pop("policy"),
         simple_spread_v4.parallel_env,
         env_kwargs=SPREAD_ENV,
-        n_envs=n_envs,
         vec_env_cls=SubprocVecEnv if subprocess_envs else None,
-        batch_size=SPREAD_BATCH,
-        sequence_length=1,
-        buffer_size=SPREAD_BUFFER,
-        learning_starts=learning_starts,
-        policy_kwargs={"net_arch": [64], "lstm_hidden_size": 64},
-        stats_window_size=RETURN_WINDOW,
-        train_freq=max(TRAIN_FREQ // n_envs, 1),
         seed=seed,
         device="cpu",
+        **kwargs,
     )
+
+
+def ours_model(
+    n_envs: int, seed: int, learning_starts: int, subprocess_envs: bool = False
+) -> RecurrentMADDPG:
+    """RecurrentMADDPG at the shared settings (AgileRL's, the speed comparison's), training from
+    ``learning_starts`` steps."""
+    hyperparams = ours_hyperparams("shared", n_envs) | {"learning_starts": learning_starts}
+    return build_ours(hyperparams, seed, subprocess_envs)
+
+
+def ours_hyperparameters(hyperparams: dict[str, Any], model: RecurrentMADDPG, seed: int) -> dict[str, Any]:
+    """Every value a run used: RecurrentMADDPG's constructor defaults with ``hyperparams`` over them, and the
+    policy's arguments as built (its networks' defaults are not the algorithm's arguments) with its
+    parameter counts."""
+    skip = {"self", "env", "_init_setup_model", "tensorboard_log", "verbose", "vec_env_cls"}
+    defaults = {
+        name: p.default
+        for name, p in inspect.signature(RecurrentMADDPG.__init__).parameters.items()
+        if name not in skip and p.default is not inspect.Parameter.empty
+    }
+    given = defaults | hyperparams | {"env_kwargs": SPREAD_ENV, "device": "cpu", "seed": seed}
+    policy = model.policy
+    built = policy._get_constructor_parameters()
+    built = {k: v for k, v in built.items() if k not in ("observation_space", "action_space", "lr_schedule")}
+    return {
+        "recurrent_maddpg": jsonable(given),
+        "policy_arguments": jsonable(built),
+        "actor_parameters": sum(p.numel() for p in policy.actors.parameters()),
+        "critic_parameters": sum(p.numel() for p in policy.critic.parameters()),
+    }
+
+
+def ours_policy_of(model: RecurrentMADDPG) -> Callable[[bool], Policy]:
+    """The model's policies for :func:`~benchmarks.speed.agilerl_maddpg.evaluate_modes`: ``predict`` with
+    ``deterministic=greedy`` (greedy: each agent's argmax; sampled: a draw of its categorical distribution,
+    the Gumbel-max sample that ``predict`` takes by default), a fresh recurrent state each episode."""
+
+    def of(greedy: bool) -> Policy:
+        def policy() -> Actor:
+            state: tuple[np.ndarray, ...] | None = None
+            start = True
+
+            def act(obs: dict[str, np.ndarray]) -> dict[str, Any]:
+                nonlocal state, start
+                actions, state = model.predict(
+                    obs, state=state, episode_start=np.array([start]), deterministic=greedy
+                )
+                start = False
+                return actions
+
+            return act
+
+        return policy
+
+    return of
+
+
+def train_ours(settings: str, steps: int, seed: int) -> tuple[Record, RecurrentMADDPG]:
+    """``steps`` env steps of ``learn`` at ``settings`` (:func:`ours_hyperparams`); the record (with every
+    hyperparameter) and the model."""
+    hyperparams = ours_hyperparams(settings)
+    model = build_ours(hyperparams, seed)
+    start = time.perf_counter()
+    model.learn(steps)
+    elapsed = time.perf_counter() - start
+    model.env.close()
+    returns = [info["r"] for info in model.ep_info_buffer]
+    record = {
+        "steps": model.num_timesteps,
+        "seconds": elapsed,
+        "steps_per_s": model.num_timesteps / elapsed,
+        # the Monitor's episode reward: the agents' mean (ParallelEnvToGym's reward) summed over the episode
+        "train_return": float(np.mean(returns)) if returns else float("nan"),
+        "hyperparameters": ours_hyperparameters(hyperparams, model, seed),
+    }
+    return record, model
 
 
 def run_ours(
@@ -256,8 +378,9 @@ def run_ours(
     warmup: int = 0,
     acting_only: bool = False,
     subprocess_envs: bool = False,
-) -> tuple[Record, Actor]:
-    """``warmup`` untimed then ``steps`` timed env steps of ``learn``; the record and a ``predict`` actor."""
+) -> tuple[Record, RecurrentMADDPG]:
+    """``warmup`` untimed then ``steps`` timed env steps of ``learn`` at the shared settings; the record and
+    the model."""
     model = ours_model(n_envs, seed, 10**12 if acting_only else SPREAD_STARTS, subprocess_envs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # acting only, learn() warns that it makes no updates
@@ -274,7 +397,7 @@ def run_ours(
         # the Monitor's episode reward: the agents' mean (ParallelEnvToGym's reward) summed over the episode
         "train_return": float(np.mean([info["r"] for info in model.ep_info_buffer])),
     }
-    return record, lambda obs: model.predict(obs)[0]
+    return record, model
 
 
 def raw_env_speed(steps: int, n_envs: int = 1, seed: int = 0) -> Record:
@@ -307,6 +430,7 @@ def spread_window(runner: str, n_envs: int, mode: str, steps: int, warmup: int, 
         record = raw_env_speed(steps, n_envs, seed)
     elif runner == "agilerl":
         record = run_agilerl(steps, seed, n_envs, warmup, acting_only=acting, threads=threads)
+        record.pop("hyperparameters", None)  # the shared settings, the same in every window
     else:
         record = run_ours(steps, seed, n_envs, warmup, acting, subprocess_envs=runner == "ours_subproc")[0]
     return record | {"torch_threads": threads}
@@ -349,39 +473,170 @@ def summarise_spread(runs: Runs, n_envs_list: list[int], modes: tuple[str, ...],
     return summary
 
 
+#: The spread comparison's axes: the two sides, and the settings each trains at (:func:`ours_hyperparams`,
+#: :func:`benchmarks.speed.agilerl_maddpg.agilerl_settings`).
+RUNNERS, SETTINGS_NAMES = ("ours", "agilerl"), ("own", "shared")
+#: The hyperparameters the comparison's table names, per side (each run's file has them all).
+TABLE_KEYS = {
+    "ours": (
+        "policy", "n_envs", "batch_size", "sequence_length", "learning_starts", "train_freq",
+        "gradient_steps", "learning_rate", "tau", "gamma", "buffer_size", "policy_kwargs",
+    ),
+    "agilerl": (
+        "n_envs", "batch_size", "learn_step", "lr_actor", "lr_critic", "tau", "gamma", "O_U_noise",
+        "expl_noise", "buffer_size", "learning_delay", "net_config",
+    ),
+}  # fmt: skip
+
+
+def comparison_path(directory: Path, runner: str, settings: str, seed: int) -> Path:
+    """Where one like-for-like run goes (the old comparison's were ``<runner>_seed<seed>.json``)."""
+    return directory / f"{runner}_{settings}_seed{seed}.json"
+
+
 def run_returns(
-    directory: Path, runners: list[str], seeds: list[int], steps: int, eval_episodes: int
+    directory: Path,
+    runners: list[str],
+    settings: list[str],
+    seeds: list[int],
+    steps: int,
+    eval_episodes: int,
 ) -> None:
-    """``steps`` training steps of each runner (``ours``, ``agilerl``) per seed: the mean per-agent return of
-    the last training episodes and of ``eval_episodes`` evaluation episodes on fixed seeds, written to
-    ``directory/<runner>_seed<seed>.json`` as each run ends; runs whose file is there are skipped, so a long
-    run resumes where it stopped."""
+    """``steps`` training steps of each runner (``ours``, ``agilerl``) at each of ``settings`` (``own``,
+    ``shared``) per seed, then its greedy and sampled team returns on the same ``eval_episodes`` fixed
+    episodes (:func:`~benchmarks.speed.agilerl_maddpg.evaluate_modes`), written with every hyperparameter
+    to :func:`comparison_path` as each run ends; runs whose file is there are skipped, so a long run resumes
+    where it stopped. Seed by seed, so that every cell has a seed early.
+
+    :raises ValueError: for a runner or settings not of the comparison, before anything runs
+    """
+    for kind, given, known in (("runners", runners, RUNNERS), ("settings", settings, SETTINGS_NAMES)):
+        if unknown := sorted(set(given) - set(known)):
+            raise ValueError(f"{kind} {unknown}: expected some of {list(known)}")
     directory.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
-        for runner in runners:
-            path = directory / f"{runner}_seed{seed}.json"
-            if path.exists():
-                continue
-            start = time.time()
-            if runner == "agilerl":
-                record = run_agilerl(steps, seed, eval_episodes=eval_episodes)
-            else:
-                record, act = run_ours(steps, seed)
-                record["eval_return"] = evaluate(act, eval_episodes)
-            record |= {"runner": runner, "seed": seed, "wall_s": time.time() - start}
-            write_report(path, record | {"load_average_1min": load_average()})
-            print(
-                f"{runner} seed {seed}: train {record['train_return']:.2f}, eval {record['eval_return']:.2f}"
-            )
+        for name in settings:
+            for runner in runners:
+                path = comparison_path(directory, runner, name, seed)
+                if path.exists():
+                    continue
+                start = time.time()
+                if runner == "agilerl":
+                    record = run_agilerl(steps, seed, None, settings=name, eval_episodes=eval_episodes)
+                else:
+                    record, model = train_ours(name, steps, seed)
+                    record |= evaluate_modes(ours_policy_of(model), eval_episodes, seed)
+                record |= {"runner": runner, "settings": name, "seed": seed, "wall_s": time.time() - start}
+                write_report(path, record | {"load_average_1min": load_average()})
+                print(
+                    f"{runner} {name} seed {seed}: train {record['train_return']:.2f}, greedy "
+                    f"{record['greedy_return']:.2f}, sampled {record['sampled_return']:.2f} "
+                    f"({record['wall_s']:.0f} s)",
+                    flush=True,
+                )
+
+
+def seed_statistics(values: list[float]) -> dict[str, float]:
+    """Mean, its standard error (0 for one seed), and median of per-seed values."""
+    mean, error = mean_and_error(np.asarray(values))
+    return {"mean": mean, "se": error, "median": float(np.median(values))}
+
+
+def collect_comparison(directory: Path) -> dict[str, Any]:
+    """The like-for-like runs in ``directory`` (files with ``settings``; the old comparison's are left to
+    :func:`collect_returns`): per settings, eval mode and runner the per-seed mean returns and their mean ±
+    standard error and median over seeds, with ours - AgileRL (± the standard error of the difference of
+    independent seeds); per runner and settings the steps, the hours a run took and the hyperparameters."""
+    runs: dict[tuple[str, str], list[Record]] = defaultdict(list)
+    for path in sorted(directory.glob("*_seed*.json")):
+        record = json.loads(path.read_text())
+        if "settings" in record:
+            runs[record["runner"], record["settings"]].append(record)
+    cells: dict[str, Any] = {}
+    for name in SETTINGS_NAMES:
+        for mode in MODES:
+            cell: dict[str, Any] = {}
+            for runner in RUNNERS:
+                records = sorted(runs.get((runner, name), []), key=lambda r: r["seed"])
+                if records:
+                    values = [r[f"{mode}_return"] for r in records]
+                    cell[runner] = {
+                        "seeds": [r["seed"] for r in records],
+                        "per_seed": values,
+                        **seed_statistics(values),
+                    }
+            if "ours" in cell and "agilerl" in cell:
+                difference, error = versus(
+                    np.asarray(cell["ours"]["per_seed"]), np.asarray(cell["agilerl"]["per_seed"])
+                )
+                seeds = min(len(cell["ours"]["seeds"]), len(cell["agilerl"]["seeds"]))
+                cell["ours_minus_agilerl"] = {"mean": difference, "se": error, "seeds": seeds}
+            if cell:
+                cells[f"{name}/{mode}"] = cell
+    sides = {
+        f"{runner}/{name}": {
+            "seeds": [r["seed"] for r in records],
+            "steps": sorted({r["steps"] for r in records}),
+            "eval_episodes": sorted({r["eval_episodes"] for r in records}),
+            "train_return": seed_statistics([r["train_return"] for r in records]),
+            "wall_h": float(np.mean([r["wall_s"] for r in records])) / 3600,
+            "hyperparameters": records[0]["hyperparameters"],
+        }
+        for (runner, name), records in sorted(runs.items())
+    }
+    return {"cells": cells, "sides": sides}
+
+
+def comparison_table(comparison: dict[str, Any]) -> str:
+    """The comparison as markdown: the returns' table (mean ± s.e. over seeds, median) per settings and eval
+    mode, and what each side trained with."""
+
+    def cell(entry: dict[str, Any] | None) -> str:
+        if entry is None:
+            return "-"
+        seeds = len(entry["seeds"])
+        median = f" (median {entry['median']:.1f})" if seeds > 1 else ""
+        return f"{over_seeds(entry['mean'], entry['se'], seeds)}{median}"
+
+    lines = [
+        "| settings | evaluation | ours | AgileRL | ours - AgileRL |",
+        "|---|---|---|---|---|",
+    ]
+    for key, entry in comparison["cells"].items():
+        name, mode = key.split("/")
+        difference = entry.get("ours_minus_agilerl")
+        gap = "-" if difference is None else f"{difference['mean']:+.1f}"
+        if difference is not None:
+            gap += f" ± {difference['se']:.1f}" if difference["seeds"] > 1 else " (one seed)"
+        lines.append(
+            f"| {name} | {mode} | {cell(entry.get('ours'))} | {cell(entry.get('agilerl'))} | {gap} |"
+        )
+    lines += [
+        "",
+        "| side | settings | seeds | steps | minutes a run | hyperparameters |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, side in comparison["sides"].items():
+        runner, name = key.split("/")
+        given = side["hyperparameters"]
+        values = given | given.get("recurrent_maddpg", {}) | given.get("maddpg", {})
+        shown = ", ".join(f"{k}={json.dumps(values[k])}" for k in TABLE_KEYS[runner] if k in values)
+        steps = ", ".join(f"{s:,}" for s in side["steps"])
+        lines.append(
+            f"| {runner} | {name} | {len(side['seeds'])} | {steps} | {60 * side['wall_h']:.1f} | {shown} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def collect_returns(directory: Path) -> dict[str, Any]:
-    """The finished ``<runner>_seed<seed>.json`` runs in ``directory``, and per runner their medians over
-    seeds."""
+    """The OLD comparison's runs in ``directory`` (``<runner>_seed<seed>.json``, before the like-for-like
+    one: ours sampled against AgileRL in its evaluation mode, 20 episodes, one set of settings), and per
+    runner their medians over seeds; the like-for-like runs are :func:`collect_comparison`'s."""
     runs: dict[str, list[Record]] = defaultdict(list)
     for path in sorted(directory.glob("*_seed*.json")):
         record = json.loads(path.read_text())
-        runs[record["runner"]].append(record)
+        if "settings" not in record:
+            runs[record["runner"]].append(record)
     summary = {
         runner: {
             "seeds": [r["seed"] for r in records],
