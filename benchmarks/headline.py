@@ -740,7 +740,7 @@ CLAIMS = [
     Claim(README, "every run is above random by {:,} steps", lambda r: (r.mpe_all_above(["random team"]),)),
     Claim(
         README,
-        "its MADDPG scores {:.1f} (median of {:d} seeds) against ours {:.1f}",
+        "AgileRL's MADDPG scores {:.1f} (median of {:d} seeds) against ours {:.1f}",
         lambda r: (np.median(r.agilerl("agilerl")), len(r.agilerl("agilerl")), np.median(r.agilerl("ours"))),
     ),
     # benchmarks/results/README.md.
@@ -788,7 +788,7 @@ CLAIMS = [
     ),
     Claim(
         RESULTS,
-        "spread at AgileRL's settings: ours {:.1f}, AgileRL's MADDPG {:.1f} (medians of {:d} seeds)",
+        "spread at that setting: ours {:.1f}, AgileRL's MADDPG {:.1f} (medians of {:d} seeds)",
         lambda r: (np.median(r.agilerl("ours")), np.median(r.agilerl("agilerl")), len(r.agilerl("agilerl"))),
     ),
     Claim(

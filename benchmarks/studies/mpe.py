@@ -178,7 +178,7 @@ def early_lines(root: Path, references: dict[str, dict[str, float]]) -> list[str
 
 def agilerl_lines(root: Path) -> list[str]:
     """The section of ``results.md`` comparing spread's returns with AgileRL's MADDPG, from the committed
-    ``python -m benchmarks.speed spread`` runs (both libraries at AgileRL's settings), if there."""
+    ``python -m benchmarks.speed spread`` runs (both libraries at one setting chosen here), if there."""
     directory = root / "speed" / "spread"
     if not directory.is_dir():
         return []
@@ -187,10 +187,12 @@ def agilerl_lines(root: Path) -> list[str]:
         "## simple_spread against AgileRL's MADDPG",
         "",
         "`python -m benchmarks.speed spread` (`benchmarks/speed/spread.py`): both libraries' MADDPG at "
-        f"AgileRL's settings (one env, batches of {SPREAD_BATCH} transitions, one update per {TRAIN_FREQ} "
-        f"env steps, lr 0.01) for {', '.join(f'{steps:,}' for steps in returns['steps'])} steps; the team "
-        "return (as above) on 20 episodes of seeded envs after training (ours: `predict`'s default, "
-        "sampled; AgileRL: its evaluation mode), per seed, and the median over seeds.",
+        f"one setting chosen here for the speed comparison (one env, batches of {SPREAD_BATCH} transitions, "
+        f"one update per {TRAIN_FREQ} env steps, lr 0.01) for "
+        f"{', '.join(f'{steps:,}' for steps in returns['steps'])} steps; the team return (as above) on 20 "
+        "episodes of seeded envs after training, both sampled (ours: `predict`'s default; AgileRL: its "
+        "evaluation mode, whose Gumbel-softmax layer samples in every mode), per seed, and the median over "
+        "seeds.",
         "",
         "| runner | eval return per seed | median |",
         "|---|---|---|",
