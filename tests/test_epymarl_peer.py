@@ -14,7 +14,7 @@ from sb3_rmaddpg.experiment import EVAL_SEED_OFFSET
 
 
 def test_the_runners_copies_of_our_constants_are_ours():
-    assert peer.EVAL_SEED_OFFSET == EVAL_SEED_OFFSET
+    assert peer.EVAL_SEED_OFFSET == EVAL_SEED_OFFSET  # peer_episodes's copy, which every runner shares
     assert (peer.STEPS, peer.CURVE_EVERY) == (field.STEPS, field.CURVE_EVERY)
     assert (peer.CURVE_EPISODES, peer.EVAL_EPISODES) == (field.CURVE_EPISODES, field.EVAL_EPISODES)
     assert (peer.STUDY, peer.LEARNER in field.PEERS) == (field.STUDY, True)

@@ -32,6 +32,8 @@ import numpy as np
 import torch as th
 from mpe2 import simple_spread_v4
 
+from benchmarks.speed.peer_episodes import EVAL_SEED_OFFSET, Policy, team_returns
+
 #: mpe2 1.2's v4 defaults named explicitly: ``dynamic_rescaling`` only changes rendering, and with
 #: ``terminate_on_success=False`` episodes end by the time limit as v3's did.
 SPREAD_ENV = {
@@ -45,17 +47,9 @@ SPREAD_ENV = {
 #: The comparison's settings: batch 1024 transitions, buffer 1e6, updates from 1024 stored steps, one update
 #: per 100 env steps, returns over the last 100 episodes.
 SPREAD_BATCH, SPREAD_BUFFER, SPREAD_STARTS, RETURN_WINDOW, TRAIN_FREQ = 1024, 1_000_000, 1024, 100, 100
-#: A copy of sb3_rmaddpg.experiment.EVAL_SEED_OFFSET (``tests/test_speed_spread.py`` checks it): episode k of
-#: every evaluation is the env reset with seed ``EVAL_SEED_OFFSET + k``, as in the MPE study's ``returns_of``.
-EVAL_SEED_OFFSET = 1_000_000
 #: The evaluation modes, each side's policy played on the same fixed episodes in both: ``greedy`` (each
 #: agent's most likely action) and ``sampled`` (a sample of the policy's categorical distribution).
 MODES = ("greedy", "sampled")
-
-#: One episode's actor: observations keyed by agent -> actions keyed by agent.
-Actor = Callable[[dict[str, np.ndarray]], dict[str, Any]]
-#: A policy: a fresh actor for each episode (a recurrent actor's state starts anew).
-Policy = Callable[[], Actor]
 
 #: AgileRL's own settings: ``MADDPG(...)`` at its constructor's defaults (agilerl 2.58.0,
 #: ``agilerl/algorithms/maddpg.py``: batch 64, lr_actor 1e-3, lr_critic 1e-2, learn_step 5, gamma 0.95,
@@ -115,22 +109,8 @@ def seed_everything(seed: int) -> None:
 
 
 def evaluate(policy: Policy, episodes: int) -> list[float]:
-    """Team returns (the sum over steps of the mean over agents of their rewards) of ``policy`` on the first
-    ``episodes`` fixed episodes, in order: episode k is the env reset with seed ``EVAL_SEED_OFFSET + k``.
-    Bit for bit :func:`benchmarks.studies.mpe.returns_of`'s sums (same seeds, the float32 mean our adapter
-    takes over its sorted agents), so both sides are scored on the same episodes by the same rule."""
-    env = simple_spread_v4.parallel_env(**SPREAD_ENV)
-    agents = sorted(env.possible_agents)
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=EVAL_SEED_OFFSET + episode)
-        act, total = policy(), 0.0
-        while env.agents:
-            obs, rewards, _, _, _ = env.step(act(obs))
-            total += float(np.float32(sum(float(rewards[a]) for a in agents) / len(agents)))
-        returns.append(total)
-    env.close()
-    return returns
+    """:func:`~benchmarks.speed.peer_episodes.team_returns` of ``policy`` on spread's fixed episodes."""
+    return team_returns(policy, lambda: simple_spread_v4.parallel_env(**SPREAD_ENV), episodes).tolist()
 
 
 def evaluate_modes(policy_of: Callable[[bool], Policy], episodes: int, seed: int) -> dict[str, Any]:

@@ -75,7 +75,6 @@ import time
 import types
 import warnings
 from collections import deque
-from collections.abc import Callable
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -83,12 +82,12 @@ from typing import Any
 import numpy as np
 from mpe2 import simple_reference_v3, simple_speaker_listener_v4, simple_spread_v4
 
+from benchmarks.speed.peer_episodes import EVAL_SEED_OFFSET, Actor, Policy, team_returns
+
 LEARNER = "epymarl-maddpg"
 STUDY = "field"
-#: Copies of ours (``tests/test_epymarl_peer.py`` checks them): sb3_rmaddpg.experiment.EVAL_SEED_OFFSET,
-#: episode k of every evaluation is the env seeded ``EVAL_SEED_OFFSET + k``.
-EVAL_SEED_OFFSET = 1_000_000
-#: benchmarks.studies.field's STEPS, CURVE_EVERY, CURVE_EPISODES and EVAL_EPISODES.
+#: Copies of ours (``tests/test_epymarl_peer.py`` checks them): benchmarks.studies.field's STEPS,
+#: CURVE_EVERY, CURVE_EPISODES and EVAL_EPISODES.
 STEPS, CURVE_EVERY, CURVE_EPISODES, EVAL_EPISODES = 2_000_000, 100_000, 100, 500
 #: benchmarks.studies.mpe.TASKS's ``max_cycles`` (mpe2's tasks as shipped: 25 steps, discrete actions).
 MAX_CYCLES = 25
@@ -100,11 +99,6 @@ TASKS: dict[str, tuple[types.ModuleType, str]] = {
 }
 ROOT = Path(__file__).resolve().parents[2]
 
-#: One episode's actor: observations keyed by agent -> actions keyed by agent.
-Actor = Callable[[dict[str, np.ndarray]], dict[str, int]]
-#: A policy: a fresh actor for each episode (its recurrent state starts anew).
-Policy = Callable[[], Actor]
-
 
 def make_env(task: str) -> Any:
     """mpe2's parallel env of ``task`` as :data:`benchmarks.studies.mpe.TASKS` makes it."""
@@ -112,20 +106,8 @@ def make_env(task: str) -> Any:
 
 
 def evaluate(policy: Policy, task: str, episodes: int) -> np.ndarray:
-    """Team returns of ``policy`` on the first ``episodes`` fixed episodes of ``task``, in order, as
-    :func:`benchmarks.studies.mpe.returns_of` computes them (bit for bit: same seeds, same sums)."""
-    env = make_env(task)
-    agents = sorted(env.possible_agents)  # our adapter's Dict space sorts them: the order of its sum
-    returns = np.zeros(episodes)
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=EVAL_SEED_OFFSET + episode)
-        act, total = policy(), 0.0
-        while env.agents:
-            obs, rewards, _, _, _ = env.step(act(obs))
-            total += float(np.float32(sum(float(rewards[a]) for a in agents) / len(agents)))
-        returns[episode] = total
-    env.close()
-    return returns
+    """:func:`~benchmarks.speed.peer_episodes.team_returns` of ``policy`` on ``task``'s fixed episodes."""
+    return team_returns(policy, lambda: make_env(task), episodes)
 
 
 def action_zero() -> Actor:

@@ -29,8 +29,6 @@ from benchmarks.speed.agilerl_maddpg import (
     SPREAD_ENV,
     SPREAD_STARTS,
     TRAIN_FREQ,
-    Actor,
-    Policy,
     evaluate_modes,
     jsonable,
 )
@@ -44,6 +42,7 @@ from benchmarks.speed.harness import (
     ratio,
     write_report,
 )
+from benchmarks.speed.peer_episodes import Actor, Policy
 from sb3_rmaddpg import RecurrentMADDPG
 from sb3_rmaddpg.envs import ArrivalCore, SimultaneousArrivalEnv, make_arrival_vec_env
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env
