@@ -1046,32 +1046,48 @@ CLAIMS = [
             *_range(r.agilerl("ours"))[::-1],
         ),
     ),
-    # The state critics on first-step, from the memory study's summary (README.md and the results page).
+    # The state critics on first-step, from the memory study's summary (README.md and the results page):
+    # mean ± s.e. over seeds, the share of MADDPG's gap closed and its range over seeds.
     *(
         Claim(
             file,
             text,
-            lambda r: tuple(
+            lambda r, versus=versus: tuple(
                 value
                 for name in ("rmaddpg-gru-state", "rmaddpg-state", "actor-state", "maddpg-state")
+                for entry in (r.json("memory/summary.json")["first-step"]["learners"][name],)
                 for value in (
-                    r.json("memory/summary.json")["first-step"]["learners"][name]["mean"],
-                    r.json("memory/summary.json")["first-step"]["learners"][name]["gap_closed"],
+                    entry["mean"],
+                    entry["se"],
+                    # the README gives the best learner's margin over MADDPG too
+                    *(
+                        (entry["vs_maddpg"], entry["vs_maddpg_se"])
+                        if versus and name == "rmaddpg-gru-state"
+                        else ()
+                    ),
+                    entry["gap_closed"],
+                    min(entry["gap_closed_per_seed"]),
+                    max(entry["gap_closed_per_seed"]),
                 )
             ),
         )
-        for file, text in (
+        for file, text, versus in (
             (
                 README,
-                "critic {:.1f} ({:.0%} of MADDPG's gap to the remembering team closed), with LSTMs "
-                "{:.1f} ({:.0%}), a recurrent actor with a state MLP critic {:.1f} ({:.0%}), while MADDPG "
-                "with a state critic stays memoryless ({:.1f}, {:.0%})",
+                "critic {:.1f} ± {:.1f} ({:+.1f} ± {:.1f} over MADDPG; {:.0%} of MADDPG's gap to the "
+                "remembering team closed, {:.0%}-{:.0%} per seed), with LSTMs {:.1f} ± {:.1f} ({:.0%}; "
+                "{:.0%}-{:.0%}), a recurrent actor with a state MLP critic {:.1f} ± {:.1f} ({:.0%}; "
+                "{:.0%}-{:.0%}), while MADDPG with a state critic stays memoryless ({:.1f} ± {:.1f}, {:.0%}; "
+                "{:.0%}-{:.0%})",
+                True,
             ),
             (
                 RESULTS,
-                "GRU cells and a state critic {:.1f} ({:.0%} of the gap closed), with LSTMs {:.1f} "
-                "({:.0%}), a recurrent actor with a state MLP critic {:.1f} ({:.0%}), MADDPG with a state "
-                "critic {:.1f} ({:.0%})",
+                "GRU cells and a state critic {:.1f} ± {:.1f} ({:.0%} of the gap closed; {:.0%}-{:.0%} per "
+                "seed), with LSTMs {:.1f} ± {:.1f} ({:.0%}; {:.0%}-{:.0%}), a recurrent actor with a state "
+                "MLP critic {:.1f} ± {:.1f} ({:.0%}; {:.0%}-{:.0%}), MADDPG with a state critic {:.1f} ± "
+                "{:.1f} ({:.0%}; {:.0%}-{:.0%})",
+                False,
             ),
         )
     ),
