@@ -1101,6 +1101,34 @@ CLAIMS = [
             r.json("field/summary.json")["simple_speaker_listener"]["learners"]["rmaddpg"]["share"][0],
         ),
     ),
+    # The zoo's fault benchmark (benchmarks/results/faults/zoo.json).
+    Claim(
+        RESULTS,
+        "journal file {:d} kills ({:d} mid-trial), {:d} complete trials, {:d} lost, {:d} run twice, {:d} "
+        "left running or waiting; PostgreSQL {:d} kills ({:d} mid-trial), {:d} complete, {:d} lost, {:d} run "
+        "twice, {:d} left running or waiting. On each, {:d} sets of params were killed, {:d} (journal) and "
+        "{:d} (PostgreSQL) of them three times",
+        lambda r: (
+            *(
+                r.json("faults/zoo.json")[storage][key]
+                for storage in ("journal", "postgresql")
+                for key in (
+                    "kills",
+                    "kills_mid_trial",
+                    "finished",
+                    "lost",
+                    "duplicated",
+                    "left_running_or_waiting",
+                )
+            ),
+            r.json("faults/zoo.json")["journal"]["killed_params"]
+            if r.json("faults/zoo.json")["journal"]["killed_params"]
+            == r.json("faults/zoo.json")["postgresql"]["killed_params"]
+            else float("nan"),
+            r.json("faults/zoo.json")["journal"]["given_up_at_max_retry"],
+            r.json("faults/zoo.json")["postgresql"]["given_up_at_max_retry"],
+        ),
+    ),
     # The resumable-run fault benchmark (benchmarks/results/faults/kills_50.json).
     Claim(
         RESULTS,
