@@ -82,10 +82,36 @@ def test_the_field_report_shows_a_peers_runs_beside_ours(tmp_path, monkeypatch):
     (row,) = [line for line in table.splitlines() if line.startswith(f"| {field.PEERS[peer.LEARNER][0]} |")]
     cells = [cell.strip() for cell in row.strip("|").split("|")]
     assert cells[1] == "-11.0 ± 1.0" and cells[2] == "-10.0, -12.0" and cells[3] == "50%, 30%"
-    assert cells[4] == "200,000, 200,000" and cells[6] == "abc1234 (uoe-agents/epymarl@cbc38c0)"
+    assert cells[4] == "- / -"  # the curves stop before 300,000 steps
+    assert cells[5] == "200,000, 200,000" and cells[6] == "100, 100"  # the midpoint (-10) at the 2nd point
+    assert cells[8] == "abc1234 (uoe-agents/epymarl@cbc38c0)"
     summary = json.loads((tmp_path / "field" / "summary.json").read_text())
     assert summary[task]["learners"][peer.LEARNER]["per_seed"] == [-10.0, -12.0]
     assert (tmp_path / "field" / "resources.png").is_file()
+
+    # a run cut off or still going: its curve so far, under the table, not in it
+    partial = {
+        **result,
+        "run": {**result["run"], "seed": 2},
+        "steps_requested": 2_000_000,
+        "curve": [
+            curve[0],
+            {"steps": 300_000, "greedy_return": -12.0, "train_s": 150.0},
+            {"steps": 400_000, "greedy_return": -9.5, "train_s": 200.0},
+        ],
+    }
+    del partial["greedy_return"]
+    directory = tmp_path / "field" / "raw" / task / peer.LEARNER / "seed2"
+    directory.mkdir(parents=True)
+    (directory / "curve.partial.json").write_text(json.dumps(partial))
+    field.report(tmp_path / "field")
+    table = (tmp_path / "field" / "results.md").read_text()
+    assert f"| {field.PEERS[peer.LEARNER][0]} | -11.0 ± 1.0 |" in table  # the finished seeds only
+    (line,) = [
+        line for line in table.splitlines() if line.startswith(f"- {field.PEERS[peer.LEARNER][0]}, seed 2")
+    ]
+    assert "400,000 of 2,000,000 steps in 200 s of training, last curve point -9.5" in line
+    assert "at 300,000: -12.0, 1,000,000: -; midpoint at 400,000 steps, 200 s of training." in line
 
 
 def test_the_runner_imports_without_epymarl_or_torch():

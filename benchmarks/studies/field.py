@@ -28,6 +28,7 @@ their own virtual environments (``run`` never trains them) and evaluated on the 
 MADDPG by :mod:`benchmarks.speed.epymarl_maddpg`, into ``raw/<task>/epymarl-maddpg/seed<k>/``.
 """
 
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -135,9 +136,60 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
     }
 
 
+#: The budgets at which the tables read every curve (the MPE study's, and half the field's).
+MILESTONES = (300_000, 1_000_000)
+
+
+def first_point(curve: list[dict[str, float]], level: float) -> dict[str, float] | None:
+    """The first curve point at or above ``level`` (None if none is)."""
+    return next((p for p in curve if p["greedy_return"] >= level), None)
+
+
 def steps_to(curve: list[dict[str, float]], level: float) -> int | None:
     """The steps of the first curve point at or above ``level`` (None if none is)."""
-    return next((int(p["steps"]) for p in curve if p["greedy_return"] >= level), None)
+    point = first_point(curve, level)
+    return None if point is None else int(point["steps"])
+
+
+def seconds_to(curve: list[dict[str, float]], level: float) -> float | None:
+    """The training seconds of the first curve point at or above ``level`` (None if none is)."""
+    point = first_point(curve, level)
+    return None if point is None else float(point["train_s"])
+
+
+def return_at(curve: list[dict[str, float]], steps: int) -> float | None:
+    """The greedy return of the first curve point at or past ``steps`` (None if the run stopped before)."""
+    return next((float(p["greedy_return"]) for p in curve if p["steps"] >= steps), None)
+
+
+def _cells(values: list[float | None], fmt: str) -> str:
+    return ", ".join("-" if v is None else fmt.format(v) for v in values)
+
+
+def partial_peer_lines(out: Path, task: str, midpoint: float) -> list[str]:
+    """Peer runs still under way or cut off (``curve.partial.json`` and no ``result.json``): how far each
+    got, its curve at :data:`MILESTONES` and when it reached the midpoint; not in the tables above."""
+    lines = []
+    for name in PEERS:
+        for path in sorted((out / "raw" / task / name).glob("seed*/curve.partial.json")):
+            if (path.parent / "result.json").exists():
+                continue
+            run = json.loads(path.read_text())
+            curve = run["curve"]
+            if not curve:
+                continue
+            at = ", ".join(f"{m:,}: {_cells([return_at(curve, m)], '{:.1f}')}" for m in MILESTONES)
+            reach, seconds = steps_to(curve, midpoint), seconds_to(curve, midpoint)
+            reached = "not yet" if reach is None else f"at {reach:,} steps, {seconds:.0f} s of training"
+            lines.append(
+                f"- {ROWS[name][0]}, seed {run['run']['seed']} ({code_of(run)}): {curve[-1]['steps']:,} of "
+                f"{run['steps_requested']:,} steps in {curve[-1]['train_s']:.0f} s of training, last curve "
+                f"point {curve[-1]['greedy_return']:.1f}; at {at}; midpoint {reached}."
+            )
+    if not lines:
+        return []
+    heading = f"Peer runs not finished (curve points on {CURVE_EPISODES} fixed episodes; no final score yet):"
+    return [heading, "", *lines, ""]
 
 
 def save_resources(runs: dict[str, list[dict[str, float]]], path: Path) -> None:
@@ -196,8 +248,9 @@ def report(out: Path) -> None:
         lines += [
             f"## {task}",
             "",
-            "| learner | greedy return | per seed | share | to midpoint (steps) | train s (median) | code |",
-            "|---|---|---|---|---|---|---|",
+            "| learner | greedy return | per seed | share | at 300k / 1M (curve, mean) | to midpoint (steps) "
+            "| to midpoint (train s) | train s (median) | code |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         entries = {}
         for name, runs in results.items():
@@ -205,24 +258,32 @@ def report(out: Path) -> None:
             mean, error = mean_and_error(values)
             share = (values - uninformed) / (informed - uninformed)
             reach = [steps_to(r["curve"], midpoint) for r in runs]
+            seconds = [seconds_to(r["curve"], midpoint) for r in runs]
+            at = {m: [return_at(r["curve"], m) for r in runs] for m in MILESTONES}
             entries[name] = {
                 "mean": mean,
                 "se": error,
                 "per_seed": values.tolist(),
                 "share": share.tolist(),
                 "steps_to_midpoint": reach,
+                "train_s_to_midpoint": seconds,
+                "curve_at": {str(m): values_at for m, values_at in at.items()},
                 "train_s": [r["train_s"] for r in runs],
             }
             per_seed = ", ".join(f"{v:.1f}" for v in values)
             shares = ", ".join(f"{s:.0%}" for s in share)
-            reached = ", ".join("-" if s is None else f"{s:,}" for s in reach)
+            milestones = " / ".join(
+                "-" if None in values_at else f"{np.mean(values_at):.1f}" for values_at in at.values()
+            )
             commits = ", ".join(sorted({code_of(r) for r in runs}))
             lines.append(
                 f"| {ROWS[name][0]} | {over_seeds(mean, error, len(runs))} | {per_seed} | {shares} | "
-                f"{reached} | {np.median(entries[name]['train_s']):.0f} | {commits} |"
+                f"{milestones} | {_cells(reach, '{:,}')} | {_cells(seconds, '{:.0f}')} | "
+                f"{np.median(entries[name]['train_s']):.0f} | {commits} |"
             )
-        lines += reference_rows(references, 5)
+        lines += reference_rows(references, 7)
         lines += ["" if results else "No runs yet.", ""]
+        lines += partial_peer_lines(out, task, midpoint)
         summary[task] = {
             "learners": entries,
             "references": {name: float(values.mean()) for name, values in references.items()},
