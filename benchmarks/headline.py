@@ -82,6 +82,14 @@ def _percent(numbers: Numbers, percent: bool) -> Numbers:
     return tuple(n / 100 for n in numbers) if percent else numbers
 
 
+def only_if(value: Any, holds: bool, condition: str) -> Any:
+    """``value`` where ``holds``, else a ValueError, which the check reports as data that gives no such
+    claim: for counts (``{:d}`` fields, which NaN cannot fill) printed beside a condition the text states."""
+    if not holds:
+        raise ValueError(f"the data does not give {condition}")
+    return value
+
+
 def tie(a: float, b: float, spec: str = ".1f") -> float:
     """``a`` where ``a`` and ``b`` print the same, else NaN (which no printed number matches): for "both
     teams tie at X"."""
@@ -1052,7 +1060,7 @@ CLAIMS = [
         Claim(
             file,
             text,
-            lambda r, versus=versus: tuple(
+            lambda r, with_margin=with_margin: tuple(
                 value
                 for name in ("rmaddpg-gru-state", "rmaddpg-state", "actor-state", "maddpg-state")
                 for entry in (r.json("memory/summary.json")["first-step"]["learners"][name],)
@@ -1062,7 +1070,7 @@ CLAIMS = [
                     # the README gives the best learner's margin over MADDPG too
                     *(
                         (entry["vs_maddpg"], entry["vs_maddpg_se"])
-                        if versus and name == "rmaddpg-gru-state"
+                        if with_margin and name == "rmaddpg-gru-state"
                         else ()
                     ),
                     entry["gap_closed"],
@@ -1071,7 +1079,7 @@ CLAIMS = [
                 )
             ),
         )
-        for file, text, versus in (
+        for file, text, with_margin in (
             (
                 README,
                 "critic {:.1f} ± {:.1f} ({:+.1f} ± {:.1f} over MADDPG; {:.0%} of MADDPG's gap to the "
@@ -1121,10 +1129,12 @@ CLAIMS = [
                     "left_running_or_waiting",
                 )
             ),
-            r.json("faults/zoo.json")["journal"]["killed_params"]
-            if r.json("faults/zoo.json")["journal"]["killed_params"]
-            == r.json("faults/zoo.json")["postgresql"]["killed_params"]
-            else float("nan"),
+            only_if(
+                r.json("faults/zoo.json")["journal"]["killed_params"],
+                r.json("faults/zoo.json")["journal"]["killed_params"]
+                == r.json("faults/zoo.json")["postgresql"]["killed_params"],
+                "as many sets of params killed on each storage",
+            ),
             r.json("faults/zoo.json")["journal"]["given_up_at_max_retry"],
             r.json("faults/zoo.json")["postgresql"]["given_up_at_max_retry"],
         ),
@@ -1133,14 +1143,11 @@ CLAIMS = [
     Claim(
         RESULTS,
         "{:d} kills, {:d} of them during a checkpoint write, none left no usable checkpoint",
-        lambda r: (
-            (
-                r.json("faults/kills_50.json")["kills"],
-                r.json("faults/kills_50.json")["during_write"],
-            )
-            if r.json("faults/kills_50.json")["no_usable_checkpoint"] == 0
-            and r.json("faults/kills_50.json")["bit_identical"]
-            else (float("nan"),) * 2
+        lambda r: only_if(
+            (r.json("faults/kills_50.json")["kills"], r.json("faults/kills_50.json")["during_write"]),
+            r.json("faults/kills_50.json")["no_usable_checkpoint"] == 0
+            and r.json("faults/kills_50.json")["bit_identical"],
+            "every kill leaving a usable checkpoint and bit-identical final weights",
         ),
     ),
     # README.md's levers pilot, from benchmarks/results/comm_levers/results.md.

@@ -175,8 +175,10 @@ def test_observation_shift_stores_the_next_observation_for_later_agents():
         RunSpec("critic", "partial", 20, 0, buffer="single-stored", authors_bug=True),
         # a RecurrentMATD3 learner: its checkpoint loads as RecurrentMATD3 with its policy delay
         RunSpec("maddpg-delay2", "full", 20, 0),
+        # a state critic (decisive-state's) behind the paper's env wrappers, its buffer's states resumed
+        RunSpec("rmaddpg-gru-state", "partial", 20, 0),
     ],
-    ids=["authors-replay", "policy-delay"],
+    ids=["authors-replay", "policy-delay", "state-critic"],
 )
 def test_killed_run_resumes_to_the_uninterrupted_result(spec, tmp_path, monkeypatch):
     """A run killed after its first checkpoint, with the next chunk's log already written, resumes from

@@ -162,6 +162,10 @@ def test_save_load_round_trip_of_model_and_buffer(tmp_path):
     q = model.policy.q_values(seen, data.actions, data.states.critic)[0]
     assert th.equal(q, loaded.policy.q_values(seen, data.actions, data.states.critic)[0])
     loaded.learn(40, reset_num_timesteps=False)  # and it goes on training on the new env's states
+    # kept episodes (force_reset=False) have no saved states: their envs start new ones, with states
+    kept = RecurrentMADDPG.load(tmp_path / "model.zip", env=arrival(2, **HIDDEN_GOAL), force_reset=False)
+    kept.learn(40, reset_num_timesteps=False)
+    assert kept.num_timesteps > model.num_timesteps and kept._env_states.current.shape == (2, 11)
     obs_model = state_model(arrival(2, **HIDDEN_GOAL), "obs")
     with pytest.raises(ValueError, match="state_dim is 11 in the file but 0 in the model"):
         obs_model.load_replay_buffer(tmp_path / "buffer.pkl")

@@ -1,6 +1,6 @@
 """The zoo beyond the arrival task and the repository: tuning a PettingZoo (mpe2) task end to end, the
 installed command run from another folder, a worker whose trials all fail, and a worker killed with
-SIGKILL between Optuna creating its trial and the zoo recording it."""
+SIGKILL the moment Optuna's ask has created its trial."""
 
 import contextlib
 import io
@@ -150,8 +150,8 @@ def test_a_worker_whose_trials_all_fail_exits_non_zero_and_records_nothing(
     assert study.user_attrs["config"]["n_evaluations"] == 1
 
 
-#: A zoo worker killed by SIGKILL the instant Optuna's ask() has created its trial, before the zoo's
-#: objective records its host and pid on it.
+#: A zoo worker killed by SIGKILL the instant Optuna's ask() has created its trial, before its objective
+#: starts.
 KILLED_AFTER_ASK = textwrap.dedent(
     """
     import os, signal, sys
@@ -210,8 +210,9 @@ def test_a_worker_killed_right_after_ask_is_known_dead_at_once(kind: str, tmp_pa
 def test_a_trial_without_a_recorded_worker_is_orphaned_after_the_grace(
     kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A RUNNING trial no zoo storage made (so no worker recorded) may be a live worker's until
-    :data:`~sb3_rmaddpg.zoo.utils.ORPHAN_GRACE_SECONDS` have passed, then is failed and retried."""
+    """A RUNNING trial that ``ask`` did not make (added whole, so no worker recorded) may be a live
+    worker's until :data:`~sb3_rmaddpg.zoo.utils.ORPHAN_GRACE_SECONDS` have passed, then is failed and
+    retried."""
     study = optuna.create_study(study_name="s", storage=make_storage(storage_url(kind, tmp_path)))
     study.add_trial(optuna.trial.create_trial(state=TrialState.RUNNING))
     assert "pid" not in study.trials[0].user_attrs

@@ -103,7 +103,9 @@ def save_checkpoint(model: RecurrentMATD3, directory: Path, progress: dict[str, 
     model.save(checkpoint / "model.zip")
     model.save_replay_buffer(checkpoint / "replay_buffer.pkl")
     randomness = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": th.get_rng_state()}
-    payload = {"env": env_state(model.get_env()), "random": randomness}
+    # chunks end between episodes, so of the per-run state only the env's states (a state critic's current
+    # ones, read at the episodes' resets) must outlive the model's zip
+    payload = {"env": env_state(model.get_env()), "env_states": model._env_states, "random": randomness}
     write_atomically(checkpoint / "state.pkl", pickle.dumps(payload))
     write_json(checkpoint / "state.json", progress)
     for older in (directory / "checkpoint").iterdir():
@@ -127,6 +129,8 @@ def load_checkpoint(
         inject_observation_shift(model)
     payload = pickle.loads((checkpoint / "state.pkl").read_bytes())
     restore_env_state(model.get_env(), payload["env"])
+    if payload.get("env_states") is not None:
+        model._env_states = payload["env_states"]
     # After load, which reseeds: these are the generators the uninterrupted run would be using now.
     random.setstate(payload["random"]["python"])
     np.random.set_state(payload["random"]["numpy"])

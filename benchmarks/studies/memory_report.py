@@ -151,11 +151,12 @@ def memory_verdict(rows: dict[str, Any], remember: float, memoryless_team: float
     memoryless = [name for name in ("maddpg", "maddpg-fs4") if name in rows]
     passed, lines = [], []
     if "maddpg" not in rows:
-        return {"passed": passed, "lines": lines}
+        return {"passed": passed, "every_seed": [], "lines": lines}
     gap = remember - rows["maddpg"]["returns"].mean()
     if not memory_can_pay(remember, memoryless_team):
         return {
             "passed": passed,
+            "every_seed": [],
             "lines": [
                 f"Memory cannot pay here: the best memoryless team ({memoryless_team:.1f}) is as good as the "
                 f"remembering team ({remember:.1f})."
@@ -164,6 +165,7 @@ def memory_verdict(rows: dict[str, Any], remember: float, memoryless_team: float
     if gap <= MIN_GAP:
         return {
             "passed": passed,
+            "every_seed": [],
             "lines": ["Memory cannot pay here: MADDPG is as good as the remembering team."],
         }
     for name, row in rows.items():

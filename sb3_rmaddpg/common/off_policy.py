@@ -347,12 +347,16 @@ class MultiAgentOffPolicyAlgorithm(SaveLoadMixin, OffPolicyAlgorithm):
         ``load`` or ``set_env``); the episodes in progress end there, so their recurrent state and partial
         info sums go too. Like SB3's ``ep_info_buffer``, the info means restart with the step count.
         """
+        if self._env_states is not None and not len(self._env_states.current):
+            # the states of the episodes in progress are not in the model's file (``resume`` keeps them,
+            # ``load(..., force_reset=False)`` cannot): a state critic's envs start new episodes
+            self._last_obs = None
         env_reset = reset_num_timesteps or self._last_obs is None
         requested = total_timesteps
         total_timesteps, callback = super()._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        if self._env_states is not None and (env_reset or not len(self._env_states.current)):
+        if self._env_states is not None and env_reset:
             self._env_states.reset(self.env)
         if env_reset or self._rnn_states is None:
             self._rnn_states = self.policy.initial_state(self.n_envs)

@@ -23,7 +23,7 @@ import torch as th
 import yaml
 from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
-from optuna.storages.journal import JournalFileBackend
+from optuna.storages.journal import BaseJournalBackend, JournalFileBackend
 from optuna.trial import FrozenTrial, TrialState
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -63,10 +63,10 @@ GRACE_BEATS = 3
 #: for ever.
 MAX_RETRY = 2
 #: Seconds a RUNNING trial may go without a recorded worker before any worker fails it as orphaned. The
-#: zoo's storages record the worker in the write that makes a trial RUNNING, so only a trial made by
-#: other code, or a worker killed between taking a WAITING trial and recording itself (one write
-#: later), lacks one. Compared with the trial's start time, so on several machines their clocks must
-#: agree to well within this.
+#: zoo's storages record the worker before Optuna's ``ask`` returns (:class:`WorkerJournalStorage`,
+#: :class:`WorkerRDBStorage`), so only a trial made by other code, or a worker killed within the few
+#: writes of that record, lacks one. Compared with the trial's start time, so on several machines their
+#: clocks must agree to well within this.
 ORPHAN_GRACE_SECONDS = 60
 
 
@@ -311,65 +311,69 @@ class _RecordsWorker:
     """A storage that records which process runs a trial (user attrs ``host`` and ``pid``) as the trial
     becomes RUNNING, for :func:`fail_orphaned_trials` and the report.
 
-    Recorded by the objective instead, a worker killed between Optuna's ``ask`` (which makes the trial
-    RUNNING, then samples) and that record left a trial no worker could tell from a live one until
-    :data:`ORPHAN_GRACE_SECONDS` had passed, and a restart that finished sooner ended with it RUNNING
-    and holding a place under ``--max-total-trials``. A new trial gets the record in the write that
-    creates it; a WAITING trial (a retry) one write after it is taken.
+    Optuna's ``ask`` makes a trial RUNNING, then samples, then hands it to the objective: a record made
+    there leaves a window in which a killed worker's trial cannot be told from a live one until
+    :data:`ORPHAN_GRACE_SECONDS` have passed (a restart that finishes sooner ends with it RUNNING, holding
+    a place under ``--max-total-trials``). Here the record is made before ``ask`` returns. Where it takes
+    several writes, the first heartbeat goes first and the pid last: until the pid is there the grace
+    covers the trial from any host, after it the pid (this host) and the heartbeat (any host) do.
     """
 
     def _worker_attrs(self) -> dict[str, Any]:
+        """The user attrs recorded on a trial this process runs, in the order they are written."""
         return {"host": socket.gethostname(), "pid": os.getpid()}
 
-    def _started(self, trial_id: int) -> None:
-        """What else the storage records as this process starts a trial."""
+    def _first_beat(self, trial_id: int) -> None:
+        """A heartbeat the storage keeps apart from the user attrs, recorded before them."""
 
-    def _running_template(self, template_trial: FrozenTrial | None) -> FrozenTrial | None:
-        """The trial ``ask`` creates (no template: RUNNING, nothing set), with this process recorded."""
-        if template_trial is not None:  # add_trial's: a finished or WAITING trial, run by no one here
-            return template_trial
-        return optuna.trial.create_trial(state=TrialState.RUNNING, user_attrs=self._worker_attrs())
+    def _record_worker(self, trial_id: int) -> None:
+        self._first_beat(trial_id)
+        for key, value in self._worker_attrs().items():
+            self.set_trial_user_attr(trial_id, key, value)  # type: ignore[attr-defined]
 
     def set_trial_state_values(
         self, trial_id: int, state: TrialState, values: Sequence[float] | None = None
     ) -> bool:
         taken = super().set_trial_state_values(trial_id, state=state, values=values)  # type: ignore[misc]
-        if taken and state == TrialState.RUNNING:  # a WAITING trial, taken by this process
-            for key, value in self._worker_attrs().items():
-                self.set_trial_user_attr(trial_id, key, value)  # type: ignore[attr-defined]
-            self._started(trial_id)
+        if taken and state == TrialState.RUNNING:  # a WAITING trial (a retry), taken by this process
+            self._record_worker(trial_id)
         return taken
 
 
 class WorkerJournalStorage(_RecordsWorker, JournalStorage):
-    """A journal file whose trials record their worker, and a first heartbeat with the worker's interval
-    (:func:`journal_heartbeat` beats on), from the moment they are RUNNING."""
+    """A journal file whose trials record their worker and a first heartbeat with the worker's interval
+    (:func:`journal_heartbeat` beats on) from the moment they are RUNNING: a new trial in the one write
+    that creates it."""
 
-    def __init__(self, backend: JournalFileBackend, heartbeat_interval: int = HEARTBEAT_INTERVAL) -> None:
+    def __init__(self, backend: BaseJournalBackend, heartbeat_interval: int = HEARTBEAT_INTERVAL) -> None:
         super().__init__(backend)
         self.heartbeat_interval = heartbeat_interval
 
     def _worker_attrs(self) -> dict[str, Any]:
         beat = {"heartbeat": time.time(), "heartbeat_interval": self.heartbeat_interval}
-        return {**super()._worker_attrs(), **beat}
+        return {**beat, **super()._worker_attrs()}
 
     def create_new_trial(self, study_id: int, template_trial: FrozenTrial | None = None) -> int:
-        return super().create_new_trial(study_id, self._running_template(template_trial))
+        if template_trial is None:  # ask's: RUNNING, nothing set (add_trial's templates are run by no one)
+            template_trial = optuna.trial.create_trial(
+                state=TrialState.RUNNING, user_attrs=self._worker_attrs()
+            )
+        return super().create_new_trial(study_id, template_trial)
 
 
 class WorkerRDBStorage(_RecordsWorker, RDBStorage):
-    """An RDB storage whose trials record their worker from the moment they are RUNNING, and Optuna's
-    first heartbeat right after (without it, a trial whose worker died before its heartbeat thread
-    started is never stale to Optuna, and on another host never orphaned to the zoo)."""
+    """An RDB storage whose trials record Optuna's first heartbeat, then their worker, as they become
+    RUNNING (without the beat, a trial whose worker died before its heartbeat thread started is never
+    stale to Optuna, and on another host never orphaned to the zoo)."""
 
-    def _started(self, trial_id: int) -> None:
+    def _first_beat(self, trial_id: int) -> None:
         self.record_heartbeat(trial_id)
 
     def _create_new_trial(self, study_id: int, template_trial: FrozenTrial | None = None) -> FrozenTrial:
         # what the _CachedStorage Optuna wraps every RDB storage in calls, not create_new_trial
-        trial = super()._create_new_trial(study_id, self._running_template(template_trial))
-        if template_trial is None:
-            self._started(trial._trial_id)
+        trial = super()._create_new_trial(study_id, template_trial)
+        if template_trial is None:  # ask's, not add_trial's
+            self._record_worker(trial._trial_id)
         return trial
 
 
