@@ -82,6 +82,27 @@ def _percent(numbers: Numbers, percent: bool) -> Numbers:
     return tuple(n / 100 for n in numbers) if percent else numbers
 
 
+def _field(learner: str, r: "Results") -> tuple[Any, ...]:
+    """The field study's speaker-listener row of ``learner``: mean, s.e., per-seed returns, shares, steps
+    and training seconds to the midpoint (benchmarks/results/field/summary.json)."""
+    entry = r.json("field/summary.json")["simple_speaker_listener"]["learners"][learner]
+    keys = ("mean", "se", "per_seed", "share", "steps_to_midpoint", "train_s_to_midpoint")
+    return tuple(entry[key] for key in keys)
+
+
+def _peer_midpoint(r: "Results") -> tuple[int, float]:
+    """Steps and training seconds at which EPyMARL's seed-0 run first reached speaker-listener's midpoint,
+    from its result or, while it runs, its partial curve."""
+    folder = "field/raw/simple_speaker_listener/epymarl-maddpg/seed0"
+    try:
+        curve = r.json(f"{folder}/result.json")["curve"]
+    except OSError:
+        curve = r.json(f"{folder}/curve.partial.json")["curve"]
+    midpoint = r.json("field/summary.json")["simple_speaker_listener"]["midpoint"]
+    point = next(p for p in curve if p["greedy_return"] >= midpoint)
+    return int(point["steps"]), float(point["train_s"])
+
+
 def only_if(value: Any, holds: bool, condition: str) -> Any:
     """``value`` where ``holds``, else a ValueError, which the check reports as data that gives no such
     claim: for counts (``{:d}`` fields, which NaN cannot fill) printed beside a condition the text states."""
@@ -1100,14 +1121,46 @@ CLAIMS = [
         )
     ),
     # The field study's first run (benchmarks/results/field/summary.json).
-    Claim(
-        README,
-        "R-MADDPG's first field run ends at {:.1f} after 2,000,000 steps (seed 0: {:.0%} of the way to "
-        "the team",
-        lambda r: (
-            r.json("field/summary.json")["simple_speaker_listener"]["learners"]["rmaddpg"]["per_seed"][0],
-            r.json("field/summary.json")["simple_speaker_listener"]["learners"]["rmaddpg"]["share"][0],
-        ),
+    *(
+        Claim(
+            file,
+            text,
+            lambda r, references=references: (
+                *_field("rmaddpg", r)[:2],
+                *_field("rmaddpg", r)[2],
+                min(_field("rmaddpg", r)[3]),
+                max(_field("rmaddpg", r)[3]),
+                *(
+                    r.json("field/summary.json")["simple_speaker_listener"]["references"][team]
+                    for team in ("listener ignores the word", "speaker names the goal")
+                    if references
+                ),
+                *(f(_field("rmaddpg", r)[k]) for k in (4, 5) for f in (min, max)),
+                *_peer_midpoint(r),
+            ),
+        )
+        for file, text, references in (
+            (
+                README,
+                "{:.1f} ± {:.1f} (seeds {:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way from the "
+                "listener that ignores the word to the team that talks, past their midpoint at {:,} to {:,} "
+                "steps ({:.0f} to {:.0f} s of training on one core). The field's own learner beside it, "
+                "EPyMARL's MADDPG at its own settings (GRU actors, one env; "
+                "`benchmarks/speed/epymarl_maddpg.py` in EPyMARL's venv, seed 0, evaluated on the same "
+                "episodes), passed the midpoint sooner in steps, at {:,}, and later in training time, "
+                "{:,.0f} s",
+                False,
+            ),
+            (
+                RESULTS,
+                "{:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way "
+                "from the listener that ignores the word ({:.1f}) to the team that talks ({:.1f}); their "
+                "midpoint passed at {:,} to {:,} steps, {:.0f} to {:.0f} s of training. EPyMARL's MADDPG at "
+                "its own settings (GRU actors, one env, seed 0, same episodes; run not finished at this "
+                "commit): midpoint at {:,} steps, {:,.0f} s of training",
+                True,
+            ),
+        )
     ),
     # The zoo's fault benchmark (benchmarks/results/faults/zoo.json).
     Claim(

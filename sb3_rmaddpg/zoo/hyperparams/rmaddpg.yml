@@ -26,11 +26,11 @@ sb3_rmaddpg/SimultaneousArrival-v0:
 # mpe2's speaker-listener as shipped (25 steps, discrete): the MPE study's settings (16 envs, batches of 32
 # episodes, 16 updates per 100 steps of each env, lr 0.001) with EPyMARL's hard target updates (the targets
 # copied every 50 updates, EPyMARL's 200 episodes), the lever that brought communication forward most in the
-# levers pilot: -8.8 after 1,000,000 steps on seed 0, 87% of the way from the listener that ignores the word
-# (-15.7) to the scripted team that talks (-7.8), where the study's settings end at -12.0
-# (benchmarks/results/comm_levers/results.md). One seed so far: the field study checks it on four.
+# levers pilot. The field study's 2,000,000 steps at these settings (benchmarks/results/field/results.md, 4
+# seeds): every seed 88-95% of the way from the listener that ignores the word to the scripted team that
+# talks, past their midpoint by 604,800-907,200 steps.
 mpe2.simple_speaker_listener_v4:
-  n_timesteps: 1000000
+  n_timesteps: 2000000
   policy: LstmPolicy
   n_envs: 16
   batch_size: 32
