@@ -790,6 +790,18 @@ CLAIMS = [
     ),
     Claim(
         RESULTS,
+        "seed 0 of 4, 1,000 paired episodes): {:.1f}, {:+.1f} ± {:.1f} per episode vs walking straight",
+        lambda r: (
+            only_if(
+                r.greedy("partial-b20-rmaddpg-gru-state").mean(),
+                len(r.greedy("partial-b20-rmaddpg-gru-state")) == 1,
+                "one seed of the GRU state critic, as the row says",
+            ),
+            *r.vs_straight_episodes("partial-b20-rmaddpg-gru-state"),
+        ),
+    ),
+    Claim(
+        RESULTS,
         "the recurrent actor with the delay is where it was without ({:.1f}, {:+.1f} ± {:.1f} vs straight)",
         lambda r: (
             r.greedy("partial-b20-actor-delay2").mean(),
