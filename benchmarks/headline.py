@@ -92,15 +92,13 @@ def _field(learner: str, r: "Results") -> tuple[Any, ...]:
 
 def _peer_midpoint(r: "Results") -> tuple[int, float]:
     """Steps and training seconds at which EPyMARL's seed-0 run first reached speaker-listener's midpoint,
-    from its result or, while it runs, its partial curve."""
-    folder = "field/raw/simple_speaker_listener/epymarl-maddpg/seed0"
-    try:
-        curve = r.json(f"{folder}/result.json")["curve"]
-    except OSError:
-        curve = r.json(f"{folder}/curve.partial.json")["curve"]
-    midpoint = r.json("field/summary.json")["simple_speaker_listener"]["midpoint"]
-    point = next(p for p in curve if p["greedy_return"] >= midpoint)
-    return int(point["steps"]), float(point["train_s"])
+    from the field report's summary: its row once finished, its partial curve while it runs."""
+    task = r.json("field/summary.json")["simple_speaker_listener"]
+    finished = task["learners"].get("epymarl-maddpg")
+    if finished is not None:
+        return finished["steps_to_midpoint"][0], finished["train_s_to_midpoint"][0]
+    run = task["partial_peers"]["epymarl-maddpg/seed0"]
+    return run["steps_to_midpoint"], run["train_s_to_midpoint"]
 
 
 def only_if(value: Any, holds: bool, condition: str) -> Any:

@@ -166,26 +166,47 @@ def _cells(values: list[float | None], fmt: str) -> str:
     return ", ".join("-" if v is None else fmt.format(v) for v in values)
 
 
-def partial_peer_lines(out: Path, task: str, midpoint: float) -> list[str]:
-    """Peer runs still under way or cut off (``curve.partial.json`` and no ``result.json``): how far each
-    got, its curve at :data:`MILESTONES` and when it reached the midpoint; not in the tables above."""
-    lines = []
+def partial_peers(out: Path, task: str, midpoint: float) -> dict[str, dict[str, Any]]:
+    """Peer runs still under way or cut off (``curve.partial.json`` and no ``result.json``), by
+    ``<peer>/seed<k>``: how far each got, its curve at :data:`MILESTONES` and when it reached the midpoint
+    (not in the tables, which hold finished runs only)."""
+    found = {}
     for name in PEERS:
         for path in sorted((out / "raw" / task / name).glob("seed*/curve.partial.json")):
             if (path.parent / "result.json").exists():
                 continue
             run = json.loads(path.read_text())
             curve = run["curve"]
-            if not curve:
-                continue
-            at = ", ".join(f"{m:,}: {_cells([return_at(curve, m)], '{:.1f}')}" for m in MILESTONES)
-            reach, seconds = steps_to(curve, midpoint), seconds_to(curve, midpoint)
-            reached = "not yet" if reach is None else f"at {reach:,} steps, {seconds:.0f} s of training"
-            lines.append(
-                f"- {ROWS[name][0]}, seed {run['run']['seed']} ({code_of(run)}): {curve[-1]['steps']:,} of "
-                f"{run['steps_requested']:,} steps in {curve[-1]['train_s']:.0f} s of training, last curve "
-                f"point {curve[-1]['greedy_return']:.1f}; at {at}; midpoint {reached}."
-            )
+            if curve:
+                found[f"{name}/{path.parent.name}"] = {
+                    "label": ROWS[name][0],
+                    "seed": run["run"]["seed"],
+                    "code": code_of(run),
+                    "steps_requested": run["steps_requested"],
+                    "last": curve[-1],
+                    "curve_at": {str(m): return_at(curve, m) for m in MILESTONES},
+                    "steps_to_midpoint": steps_to(curve, midpoint),
+                    "train_s_to_midpoint": seconds_to(curve, midpoint),
+                }
+    return found
+
+
+def partial_peer_lines(partial: dict[str, dict[str, Any]]) -> list[str]:
+    """The report's list of :func:`partial_peers`."""
+    lines = []
+    for run in partial.values():
+        last, reach = run["last"], run["steps_to_midpoint"]
+        at = ", ".join(f"{int(m):,}: {_cells([value], '{:.1f}')}" for m, value in run["curve_at"].items())
+        reached = (
+            "not yet"
+            if reach is None
+            else f"at {reach:,} steps, {run['train_s_to_midpoint']:.0f} s of training"
+        )
+        lines.append(
+            f"- {run['label']}, seed {run['seed']} ({run['code']}): {last['steps']:,} of "
+            f"{run['steps_requested']:,} steps in {last['train_s']:.0f} s of training, last curve "
+            f"point {last['greedy_return']:.1f}; at {at}; midpoint {reached}."
+        )
     if not lines:
         return []
     heading = f"Peer runs not finished (curve points on {CURVE_EPISODES} fixed episodes; no final score yet):"
@@ -283,9 +304,11 @@ def report(out: Path) -> None:
             )
         lines += reference_rows(references, 7)
         lines += ["" if results else "No runs yet.", ""]
-        lines += partial_peer_lines(out, task, midpoint)
+        partial = partial_peers(out, task, midpoint)
+        lines += partial_peer_lines(partial)
         summary[task] = {
             "learners": entries,
+            "partial_peers": partial,
             "references": {name: float(values.mean()) for name, values in references.items()},
             "midpoint": midpoint,
         }
