@@ -25,6 +25,8 @@ from multiprocessing import get_context
 from pathlib import Path, PurePosixPath
 from typing import Any, TypeVar
 
+import numpy as np
+
 from benchmarks.harness.archive import finished_run
 from sb3_rmaddpg.common.utils import write_atomically
 
@@ -48,6 +50,15 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write to a temporary file and rename it, so that a reader never sees half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(path, (json.dumps(data, indent=2) + "\n").encode())
+
+
+def save_run(directory: Path, model: Any, returns: np.ndarray, **result: Any) -> dict[str, Any]:
+    """Save a finished run's final greedy returns (``returns.npy``, float32) and model (``model.zip``) in
+    ``directory``; :return: ``result`` with the returns' mean as ``greedy_return``, for ``result.json``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    np.save(directory / "returns.npy", returns.astype(np.float32))
+    model.save(directory / "model.zip")
+    return {**result, "greedy_return": float(returns.mean())}
 
 
 def read_result(run: Run, root: Path) -> dict[str, Any] | None:

@@ -33,7 +33,7 @@ import torch as th
 from benchmarks.harness.archive import finished_runs
 from benchmarks.harness.cli import Study
 from benchmarks.harness.evaluation import EVAL_SEED_OFFSET
-from benchmarks.harness.runner import Run
+from benchmarks.harness.runner import Run, save_run
 from benchmarks.studies.memory import MADDPG_KWARGS
 from benchmarks.studies.mpe import make_env, reference_returns
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
@@ -164,23 +164,22 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
     curve = learn_with_comm_curve(model, STEPS, CURVE_EVERY)
     final = comm_stats(model, EVAL_EPISODES)
     returns = final.pop("returns")
-    directory.mkdir(parents=True, exist_ok=True)
-    np.save(directory / "returns.npy", returns.astype(np.float32))
-    model.save(directory / "model.zip")
-    return {
-        "steps_requested": STEPS,
-        "steps": int(model.num_timesteps),
-        "train_s": curve[-1]["train_s"],
-        "greedy_return": float(returns.mean()),
-        "final": final,
-        "curve": curve,
-        "algorithm": {
+    return save_run(
+        directory,
+        model,
+        returns,
+        steps_requested=STEPS,
+        steps=int(model.num_timesteps),
+        train_s=curve[-1]["train_s"],
+        final=final,
+        curve=curve,
+        algorithm={
             "class": type(model).__name__,
             "policy": "LstmPolicy",
             **BASE_KWARGS,
             **LEVERS[run.learner],
         },
-    }
+    )
 
 
 def report(out: Path) -> None:

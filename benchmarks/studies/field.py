@@ -39,7 +39,7 @@ import torch as th
 from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, save_curves
 from benchmarks.harness.evaluation import mean_and_error, over_seeds
-from benchmarks.harness.runner import Run, write_json
+from benchmarks.harness.runner import Run, save_run, write_json
 from benchmarks.studies.comm_levers import BASE_KWARGS, LEVERS, comm_stats
 from benchmarks.studies.mpe import (
     TASKS,
@@ -117,23 +117,22 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
         curve.append({**point, "rss_mb": resident_mb()})
         print(f"{run.task} {run.learner} seed {run.seed}: {curve[-1]}", flush=True)
     returns = returns_of(model, run.task, EVAL_EPISODES)
-    directory.mkdir(parents=True, exist_ok=True)
-    np.save(directory / "returns.npy", returns.astype(np.float32))
-    model.save(directory / "model.zip")
     _, _, algorithm, policy, policy_kwargs = LEARNERS[run.learner]
-    return {
-        "steps_requested": STEPS,
-        "steps": int(model.num_timesteps),
-        "train_s": train_s,
-        "greedy_return": float(returns.mean()),
-        "curve": curve,
-        "algorithm": {
+    return save_run(
+        directory,
+        model,
+        returns,
+        steps_requested=STEPS,
+        steps=int(model.num_timesteps),
+        train_s=train_s,
+        curve=curve,
+        algorithm={
             "class": algorithm.__name__,
             "policy": policy,
             "policy_kwargs": policy_kwargs,
             **FIELD_KWARGS,
         },
-    }
+    )
 
 
 #: The budgets at which the tables read every curve (the MPE study's, and half the field's).

@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from benchmarks.harness.curves import learn_with_curve
 from benchmarks.harness.evaluation import paired_returns
-from benchmarks.harness.runner import Run, write_json
+from benchmarks.harness.runner import Run, save_run, write_json
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_arrival_vec_env
 from sb3_rmaddpg.common.env_adapter import make_multiagent_vec_env
 from sb3_rmaddpg.envs.arrival_v0 import parallel_env as arrival_parallel_env
@@ -259,19 +259,18 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
         per_step,
     )
     returns = evaluate(task, learner, model, EVAL_EPISODES)
-    directory.mkdir(parents=True, exist_ok=True)
-    np.save(directory / "returns.npy", returns.astype(np.float32))
-    model.save(directory / "model.zip")
-    return {
-        "task": task.env_kwargs,
-        "learner": learner.label,
-        "steps_requested": task.steps,
-        "steps": int(model.num_timesteps) // per_step,  # env steps, as requested
-        "train_s": curve[-1]["train_s"],
-        "greedy_return": float(returns.mean()),
-        "curve": curve,
-        "algorithm": PPO_KWARGS if learner.shared_ppo else {**MADDPG_KWARGS, **learner.matd3_kwargs},
-    }
+    return save_run(
+        directory,
+        model,
+        returns,
+        task=task.env_kwargs,
+        learner=learner.label,
+        steps_requested=task.steps,
+        steps=int(model.num_timesteps) // per_step,  # env steps, as requested
+        train_s=curve[-1]["train_s"],
+        curve=curve,
+        algorithm=PPO_KWARGS if learner.shared_ppo else {**MADDPG_KWARGS, **learner.matd3_kwargs},
+    )
 
 
 def ppo_diagnosis(task_name: str, seed: int, root: Path, episodes: int = 200) -> dict[str, float]:

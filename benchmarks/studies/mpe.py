@@ -37,7 +37,7 @@ from benchmarks.harness.archive import finished_runs
 from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_with_curve, save_curves
 from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, paired_returns, versus
-from benchmarks.harness.runner import Run, write_json
+from benchmarks.harness.runner import Run, save_run, write_json
 from benchmarks.speed.agilerl_maddpg import SPREAD_BATCH, TRAIN_FREQ
 from benchmarks.speed.workloads import collect_returns
 from benchmarks.studies.memory import MADDPG_KWARGS, N_ENVS
@@ -213,17 +213,16 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
         model, STEPS, CURVE_POINTS, lambda: returns_of(model, run.task, CURVE_EPISODES).mean()
     )
     returns = returns_of(model, run.task, EVAL_EPISODES)
-    directory.mkdir(parents=True, exist_ok=True)
-    np.save(directory / "returns.npy", returns.astype(np.float32))
-    model.save(directory / "model.zip")
-    return {
-        "steps_requested": STEPS,
-        "steps": int(model.num_timesteps),
-        "train_s": curve[-1]["train_s"],
-        "greedy_return": float(returns.mean()),
-        "curve": curve,
-        "algorithm": {"class": algorithm.__name__, "policy": policy, **MADDPG_KWARGS, **kwargs},
-    }
+    return save_run(
+        directory,
+        model,
+        returns,
+        steps_requested=STEPS,
+        steps=int(model.num_timesteps),
+        train_s=curve[-1]["train_s"],
+        curve=curve,
+        algorithm={"class": algorithm.__name__, "policy": policy, **MADDPG_KWARGS, **kwargs},
+    )
 
 
 def reference_returns(task: str, root: Path) -> dict[str, np.ndarray]:
