@@ -3,9 +3,10 @@
 ``python -m benchmarks.headline --check`` exits non-zero naming each number in the documents (README.md's
 result tables and prose, ``benchmarks/results/README.md``, ``docs/results/*.md``, the paper's
 ``FINDINGS.md``) that differs from what the committed results give (a study's ``summary.json`` or
-``results.md``, its raw runs in ``raw.zip``, read through :mod:`benchmarks.harness.archive`): file, line,
-the number printed, the number the data gives. ``python -m benchmarks.headline`` regenerates the generated
-blocks in place, then checks the rest the same way. ``--root`` points both at another copy of the
+``results.md``, its raw runs in ``raw.zip`` with their training logs, read through
+:mod:`benchmarks.harness.archive`, the paper's cached reference teams and bounds): file, line, the number
+printed, the number the data gives. ``python -m benchmarks.headline`` regenerates the generated blocks in
+place, then checks the rest the same way. ``--root`` points both at another copy of the
 repository. ``tests/test_headline.py`` runs the check on the repository, which is how CI runs it.
 
 As rl-baselines3-zoo's ``benchmark.md`` (written by a script from the logs), tables are generated: each is a
@@ -20,16 +21,20 @@ registered text found nowhere is reported too, so that a claim cannot drop out o
 reworded. Rows of ``benchmarks/results/README.md`` are sentences, so they are claims rather than a block.
 
 Learners' uncertainties are standard errors over seeds; paired errors over episodes are kept for fixed
-policies (scripted teams) and labelled as such. The check reads only JSON, ``.npz`` and Markdown (no torch),
-so that it takes seconds.
+policies (scripted teams) and labelled as such. The check reads only JSON, ``.npz``, CSV logs and Markdown
+(no torch), so that it takes seconds.
 
-Not covered yet (still hand-checked): settings and dates written as plain text (only the numbers written
-as fields are checked); in ``benchmarks/results/README.md`` the paper-reward bounds (0.4785, not in
-``bounds.json``) and the speed rows (GRU and compiled update); ``FINDINGS.md`` beyond the decisive run's
-section and one sentence of the authors' bug.
+Not covered yet (still hand-checked): settings, dates and timings written as plain text (only the numbers
+written as fields are checked); in ``benchmarks/results/README.md`` the speed rows (GRU and compiled
+update); in ``FINDINGS.md`` what no committed file holds: the audit's and the paper's own numbers, the
+radial model at one cell per step (tests/test_bounds.py checks it within 1%), its covariance, Monte Carlo
+checks and values before the correction of 2026-12-21, what is read off the figures or estimated from the
+logs' noise, the pilot's timings, and in Part 2 the sweep's wall clock and the 2-seed original-reward runs
+(result format 1, since replaced by the ``authors-bug`` runs).
 """
 
 import argparse
+import csv
 import io
 import json
 import re
@@ -62,12 +67,22 @@ Numbers = tuple[float, ...]
 #: ``authors-bug`` and ``n-agents``.
 DECISIVE = "ep6400-bs64-n16-upe1-ls64-original"
 AUTHORS_BUG = "ep1600-bs16-n16-upe0.5-ls64-original"
+#: The paper-reward reproduction's settings tag (Part 2 of ``FINDINGS.md``).
+PAPER_REWARD = "ep1600-bs16-n16-upe0.5-ls64"
+#: Where the paper reproduction's results of each reward are, under ``benchmarks/results``.
+PAPER_ROOTS = {"paper": "paper", "original": "paper/original-reward"}
 
 
 def mean_se(values: Any) -> tuple[float, float]:
     """Mean and standard error over the values (seeds), as the reports compute them (ddof 1)."""
     values = np.asarray(values, dtype=float)
     return float(values.mean()), float(values.std(ddof=1) / np.sqrt(len(values)))
+
+
+def mean_std(values: Any) -> tuple[float, float]:
+    """Mean and standard deviation over the values (seeds), as the reports' *mean ± std* (ddof 1)."""
+    values = np.asarray(values, dtype=float)
+    return float(values.mean()), float(values.std(ddof=1))
 
 
 def versus(ours: Any, theirs: Any) -> tuple[float, float]:
@@ -136,10 +151,10 @@ def only_if(value: Any, holds: bool, condition: str) -> Any:
     return value
 
 
-def tie(a: float, b: float, spec: str = ".1f") -> float:
-    """``a`` where ``a`` and ``b`` print the same, else NaN (which no printed number matches): for "both
+def tie(a: float, *others: float, spec: str = ".1f") -> float:
+    """``a`` where ``a`` and the others print the same, else NaN (which no printed number matches): for "both
     teams tie at X"."""
-    return a if format(a, spec) == format(b, spec) else float("nan")
+    return a if all(format(a, spec) == format(b, spec) for b in others) else float("nan")
 
 
 class Results:
@@ -279,11 +294,11 @@ class Results:
             [self.json(f"speed/spread/{runner}_seed{seed}.json")["eval_return"] for seed in range(3)]
         )
 
-    # The paper reproduction (authors' reward).
+    # The paper reproduction (authors' reward, unless a method says otherwise).
 
     def paper(self, tag: str, config: str) -> list[dict[str, Any]]:
         """A configuration's runs, each ``result.json`` with its paired greedy returns under ``"eval"``."""
-        root = self.results / "paper" / "original-reward"
+        root = self.results / PAPER_ROOTS["original"]
 
         def load() -> list[dict[str, Any]]:
             runs = []
@@ -295,30 +310,53 @@ class Results:
 
         return self._once(f"paper:{tag}/{config}", load)
 
-    def paper_reference(self, team: str, n_agents: int = 2) -> np.ndarray:
-        """A scripted or random team's paired returns (``straight``, ``wait``, ``random``)."""
+    def paper_log(self, config: str, column: str, tag: str = AUTHORS_BUG) -> list[dict[int, float]]:
+        """Each seed's logged ``column`` of ``progress.csv`` (its training log) by episodes trained."""
+        root = self.results / PAPER_ROOTS["original"]
+
+        def load() -> list[dict[int, float]]:
+            logs = []
+            for run in finished_runs(root, f"raw/{tag}/{config}/seed*"):
+                rows = csv.DictReader(io.StringIO((run / "progress.csv").read_text()))
+                logs.append({int(row["time/episodes"]): float(row[column]) for row in rows if row[column]})
+            return logs
+
+        return self._once(f"log:{tag}/{config}:{column}", load)
+
+    def paper_reference(
+        self, team: str, n_agents: int = 2, measure: str = "return", reward: str = "original"
+    ) -> np.ndarray:
+        """A scripted or random team's paired ``measure`` per episode (``straight``, ``wait``, ``random``)."""
         label = {
             "straight": "straight to the goal (scripted, partial)",
             "wait": "wait for teammate (scripted, full information)",
             "random": "random team",
         }[team]
-        path = self.results / "paper" / "original-reward" / f"references-original-n{n_agents}-e1000.npz"
-        return self._once(f"ref:{path}:{label}", lambda: np.load(path)[f"{label}|return"])
+        path = self.results / PAPER_ROOTS[reward] / f"references-{reward}-n{n_agents}-e1000.npz"
+        return self._once(f"ref:{path}:{label}:{measure}", lambda: np.load(path)[f"{label}|{measure}"])
+
+    def values(self, config: str, key: str, tag: str = DECISIVE) -> np.ndarray:
+        """A ``result.json`` value of each seed, in seed order."""
+        return np.array([run[key] for run in self.paper(tag, config)])
 
     def greedy(self, config: str, tag: str = DECISIVE) -> np.ndarray:
-        return np.array([run["greedy_return"] for run in self.paper(tag, config)])
+        return self.values(config, "greedy_return", tag)
 
     def vs_straight(self, config: str, tag: str = DECISIVE) -> np.ndarray:
-        """Per seed, the mean paired difference of the greedy return to walking straight."""
-        straight = self.paper_reference("straight")
-        return np.array([(run["eval"] - straight).mean() for run in self.paper(tag, config)])
+        """Per seed, the mean paired difference of the greedy return to walking straight (as many agents)."""
+        return np.array(
+            [
+                (run["eval"] - self.paper_reference("straight", run["env"]["n_agents"])).mean()
+                for run in self.paper(tag, config)
+            ]
+        )
 
-    def vs_straight_episodes(self, config: str) -> Numbers:
-        """The seed-averaged learner's paired difference to straight ± its error over episodes (the
-        report's *vs straight (paired)*)."""
-        runs = self.paper(DECISIVE, config)
-        difference = np.mean([run["eval"] for run in runs], axis=0) - self.paper_reference("straight")
-        return mean_se(difference)
+    def vs_straight_episodes(self, config: str, tag: str = DECISIVE) -> Numbers:
+        """The seed-averaged learner's paired difference to straight (as many agents) ± its error over
+        episodes (the report's *vs straight (paired)*)."""
+        runs = self.paper(tag, config)
+        straight = self.paper_reference("straight", runs[0]["env"]["n_agents"])
+        return mean_se(np.mean([run["eval"] for run in runs], axis=0) - straight)
 
     def bug_cost(self, config: str) -> float:
         """What the authors' bug costs ``config`` at 1,600 episodes: greedy return without less with."""
@@ -335,22 +373,24 @@ class Results:
         per_seed = self.vs_straight(config)
         return int((per_seed > 0).sum()), len(per_seed)
 
-    def bound(self, level: str) -> float:
-        """The radial model's per-step cost of an information level (authors' reward, 4 cells per step)."""
-        return self.json("paper/original-reward/bounds.json")["original-cells4"][level]
+    def bound(self, level: str, reward: str = "original") -> float:
+        """The radial model's per-step cost of an information level (4 cells per step)."""
+        return self.json(f"{PAPER_ROOTS[reward]}/bounds.json")[f"{reward}-cells4"][level]
 
-    def paired(self, team: str, n_agents: int = 2) -> Numbers:
+    def paired(self, team: str, n_agents: int = 2, reward: str = "original") -> Numbers:
         """A scripted team's paired difference to walking straight ± its error over episodes."""
-        return mean_se(self.paper_reference(team, n_agents) - self.paper_reference("straight", n_agents))
+        team_return, straight = (self.paper_reference(t, n_agents, reward=reward) for t in (team, "straight"))
+        return mean_se(team_return - straight)
 
     def spread(self, task: str, arch: str, key: str = "greedy_return") -> np.ndarray:
         """The comm_spread study's ``key`` per seed of one learner on one task (condition and length)."""
         return np.array([run[key] for run in self.runs("comm_spread", f"raw/{task}/{arch}/seed*")])
 
-    def paper_reward_team_dist(self, arch: str) -> float:
-        """The paper-reward reproduction's team distance (last 100 training episodes), mean over seeds."""
-        runs = self.runs("paper", f"raw/ep1600-bs16-n16-upe0.5-ls64/partial-b20-{arch}/seed*")
-        return float(np.mean([run["team_dist"] for run in runs]))
+    def paper_reward(self, config: str, key: str = "team_dist") -> np.ndarray:
+        """The paper-reward reproduction's ``key`` per seed (``team_dist``, ``team_diff``: the last 100
+        training episodes; ``eval_*``: the greedy policy's 100 fresh episodes)."""
+        runs = self.runs("paper", f"raw/{PAPER_REWARD}/{config}/seed*")
+        return np.array([run[key] for run in runs])
 
     # The fixed-point probe.
 
@@ -585,16 +625,6 @@ def _vs_maddpg(r: Results, config: str, peer: str = "partial-b20-maddpg") -> Num
     return versus(r.greedy(config), r.greedy(peer))
 
 
-def _decisive_row(config: str) -> Callable[[Results], Numbers]:
-    """FINDINGS' decisive table: greedy mean ± std over seeds, each seed, then vs straight (episodes)."""
-
-    def values(r: Results) -> Numbers:
-        greedy = r.greedy(config)
-        return (greedy.mean(), greedy.std(ddof=1), *greedy, *r.vs_straight_episodes(config))
-
-    return values
-
-
 def _demo(r: Results) -> Numbers:
     evaluation = r.json(DEMO)["evaluation"]
     teams, keys = ("trained", "random", "scripted"), ("team_dist", "team_diff")
@@ -630,6 +660,330 @@ def _bug_costs(r: Results) -> Numbers:
     whole = [r.bug_cost(f"partial-b20-{a}") for a in ("critic", "rmaddpg")]
     stored = [r.bug_cost(f"partial-b20-{a}-single-stored") for a in ("critic", "rmaddpg")]
     return r.bug_cost("partial-b20-maddpg"), r.bug_cost("partial-b20-actor"), *_range(whole), *stored
+
+
+#: FINDINGS' authors' bug table: each row's label and learner (partial and full observation, with and
+#: without the bug).
+BUG_ROWS = {
+    "MADDPG": "maddpg",
+    "recurrent actor": "actor",
+    "recurrent critic, whole": "critic",
+    "R-MADDPG, whole": "rmaddpg",
+    "recurrent critic, replay single-stored": "critic-single-stored",
+    "R-MADDPG, replay single-stored": "rmaddpg-single-stored",
+}
+BUG_CONFIGS = [
+    f"{o}-b20-{arch}{bug}"
+    for o in ("partial", "full")
+    for arch in BUG_ROWS.values()
+    for bug in ("", "-authorsbug")
+]
+#: The learners whose critic is trained on the stored observations (MADDPG, the recurrent actor, the
+#: recurrent critics replaying whole episodes), then the recurrent critics with the authors' replay.
+STORED_OBSERVATIONS = ["maddpg", "actor", "critic", "rmaddpg"]
+STORED_STATE = ["critic-single-stored", "rmaddpg-single-stored"]
+#: The decisive run's configurations, FINDINGS' names for them, and its report.
+DECISIVE_LEARNERS = {
+    "partial-b20-maddpg": "MADDPG",
+    "partial-b20-actor": "recurrent actor",
+    "partial-b20-critic": "recurrent critic",
+    "partial-b20-rmaddpg": "R-MADDPG",
+    "full-b20-maddpg": "full-observation control",
+}
+DECISIVE_REPORT = f"paper/original-reward/reports/{DECISIVE}/results.md"
+#: The decisive report's training-return blocks (episodes), in the report's column names.
+DECISIVE_BLOCKS = ["800-1,600", "1,600-3,200", "3,200-4,800", "4,800-6,400"]
+N_AGENTS_LEARNERS = {"MADDPG": "maddpg", "recurrent critic": "critic"}
+#: The paper-reward reproduction's experiments (Part 2 of FINDINGS), by configuration.
+PAPER_REWARD_EXPERIMENTS = {
+    "observability": [
+        f"{o}-b20-{a}"
+        for o in ("full", "partial")
+        for a in ("maddpg", "maddpg-fs4", "actor", "critic", "rmaddpg")
+    ],
+    "maddpg-budget": [f"partial-b{b}-maddpg" for b in (50, 100, 200)],
+    "rmaddpg-budget": [f"partial-b{b}-rmaddpg" for b in (0, 2, 4, 10, 50, 100)],
+    "buffer": [f"partial-b20-rmaddpg-{buffer}" for buffer in ("stored", "zero", "burn-in")],
+}
+PAPER_REWARD_LEARNERS = ["maddpg", "actor", "critic", "rmaddpg"]
+PAPER_REWARD_REFERENCE = "scripted: straight to the goal, silent"
+PAPER_REPORT = "paper/results.md"
+#: FINDINGS' bounds table: the radial model's levels of information.
+BOUND_LEVELS = {
+    "full": "full information (the exact joint optimum)",
+    "memory": "memory, no messages (alternating exact best responses)",
+    "memoryless": "memoryless (coordinate descent on stochastic policies)",
+    "straight": "straight to the goal",
+}
+
+
+def _seeds(r: Results, configs: list[str], tag: str = AUTHORS_BUG) -> int:
+    """How many seeds each of ``configs`` has, which must be as many for all (the text gives one count)."""
+    counts = {len(r.paper(tag, config)) for config in configs}
+    return only_if(counts.pop(), not counts, f"as many seeds of each of {configs}")
+
+
+def _paired_episodes(r: Results) -> int:
+    """The paired episodes of the reference teams, which every run of FINDINGS' tables was evaluated on."""
+    runs = [
+        *((DECISIVE, config) for config in DECISIVE_LEARNERS),
+        *((AUTHORS_BUG, config) for config in BUG_CONFIGS),
+        *((AUTHORS_BUG, f"partial-b20-{a}-n{n}") for a in N_AGENTS_LEARNERS.values() for n in (3, 4)),
+    ]
+    episodes = len(r.paper_reference("straight"))
+    lengths = {len(run["eval"]) for tag, config in runs for run in r.paper(tag, config)}
+    return only_if(episodes, lengths == {episodes}, f"every run evaluated on the {episodes} paired episodes")
+
+
+def _bug_configs(r: Results) -> Numbers:
+    """The authors-bug experiment's seeds (first, last), configurations (each with the bug and without)
+    and runs, from the committed runs; every configuration has every seed."""
+    bugged = {
+        run["config_key"] for run in r.runs("paper/original-reward", f"raw/{AUTHORS_BUG}/*-authorsbug/seed*")
+    }
+    configs = sorted(bugged | {config.removesuffix("-authorsbug") for config in bugged})
+    seeds = [run["run"]["seed"] for config in configs for run in r.paper(AUTHORS_BUG, config)]
+    first, last = min(seeds), max(seeds)
+    return (
+        first,
+        last,
+        len(configs),
+        only_if(
+            len(seeds), len(seeds) == len(configs) * (last - first + 1), "every seed of every configuration"
+        ),
+    )
+
+
+def _bug_row(arch: str) -> Callable[[Results], Numbers]:
+    """FINDINGS' authors' bug table: with the bug and without (greedy mean ± std over seeds) and what the
+    bug costs, under partial then full observation."""
+
+    def values(r: Results) -> Numbers:
+        row: list[float] = []
+        for observability in ("partial", "full"):
+            config = f"{observability}-b20-{arch}"
+            row += [
+                *mean_std(r.greedy(f"{config}-authorsbug", AUTHORS_BUG)),
+                *mean_std(r.greedy(config, AUTHORS_BUG)),
+            ]
+            row.append(r.bug_cost(config))
+        return tuple(row)
+
+    return values
+
+
+def _bug_measures(r: Results, key: str, archs: list[str]) -> list[float]:
+    """A greedy measure's seed mean for each learner with the bug, partial observation."""
+    return [r.values(f"partial-b20-{arch}-authorsbug", key, AUTHORS_BUG).mean() for arch in archs]
+
+
+def _replay_steadier(r: Results) -> Numbers:
+    """The recurrent critics without the bug, partial observation: the authors' replay's greedy means, then
+    whole episodes', then the stds of each; the authors' replay better in every condition (observation,
+    bug), whole-episode R-MADDPG the most varying."""
+    configs = [
+        f"partial-b20-{arch}"
+        for arch in ("critic-single-stored", "rmaddpg-single-stored", "critic", "rmaddpg")
+    ]
+    greedy = [r.greedy(config, AUTHORS_BUG) for config in configs]
+    better = all(
+        r.greedy(f"{o}-b20-{arch}-single-stored{bug}", AUTHORS_BUG).mean()
+        > r.greedy(f"{o}-b20-{arch}{bug}", AUTHORS_BUG).mean()
+        for o in ("partial", "full")
+        for arch in ("critic", "rmaddpg")
+        for bug in ("", "-authorsbug")
+    )
+    stds = [g.std(ddof=1) for g in greedy]
+    return only_if(
+        (*(g.mean() for g in greedy), *_range(stds[:2]), *_range(stds[2:])),
+        better and max(stds) == stds[3],
+        "the authors' replay better in every condition, whole-episode R-MADDPG varying most",
+    )
+
+
+def _decisive_row(config: str, cpu: bool = False) -> Callable[[Results], Numbers]:
+    """FINDINGS' decisive table: greedy mean ± std over seeds, each seed, vs straight (episodes), vs MADDPG
+    (seeds; none for MADDPG itself), then each seed's training wall clock (with seed 0's CPU seconds where
+    ``cpu``)."""
+
+    def values(r: Results) -> Numbers:
+        greedy, clocks = r.greedy(config), r.values(config, "train_wall_clock_s")
+        vs_maddpg = () if config == "partial-b20-maddpg" else _vs_maddpg(r, config)
+        seed0 = (clocks[0], r.values(config, "train_cpu_s")[0]) if cpu else (clocks[0],)
+        return (
+            *mean_std(greedy),
+            *greedy,
+            *r.vs_straight_episodes(config),
+            *vs_maddpg,
+            *seed0,
+            *clocks[1:],
+        )
+
+    return values
+
+
+def _greedy_vs_sampled(r: Results) -> Numbers:
+    """The largest gap between a decisive run's greedy and sampled returns (rounded up), but the recurrent
+    critic's seed 3, then that seed's two returns, whose gap is larger."""
+    gaps = [
+        abs(g - s)
+        for config in DECISIVE_LEARNERS
+        for seed, (g, s) in enumerate(zip(r.greedy(config), r.values(config, "sampled_return")))
+        if (config, seed) != ("partial-b20-critic", 3)
+    ]
+    greedy, sampled = r.greedy("partial-b20-critic")[3], r.values("partial-b20-critic", "sampled_return")[3]
+    bound = float(np.ceil(max(gaps)))
+    return only_if(
+        (bound, greedy, sampled), abs(greedy - sampled) > bound, "a larger gap on the critic's seed 3"
+    )
+
+
+def _decisive_gain(r: Results) -> list[float]:
+    """Each decisive learner's training-return change from the first block to the last (seed mean)."""
+    return [r.cell(DECISIVE_REPORT, "last - first", _report_row(config))[0] for config in DECISIVE_LEARNERS]
+
+
+def _n_agents_row(arch: str) -> Callable[[Results], Numbers]:
+    """FINDINGS' n-agents table: greedy mean ± std over seeds and vs straight (episodes), 3 then 4 agents."""
+
+    def values(r: Results) -> Numbers:
+        row: list[float] = []
+        for n in (3, 4):
+            config = f"partial-b20-{arch}-n{n}"
+            row += [*mean_std(r.greedy(config, AUTHORS_BUG)), *r.vs_straight_episodes(config, AUTHORS_BUG)]
+        return tuple(row)
+
+    return values
+
+
+def _training_return(r: Results, config: str, episodes: int) -> np.ndarray:
+    """Each seed's logged training return (last 100 episodes, exploring) at ``episodes``."""
+    return np.array([log[episodes] for log in r.paper_log(config, "rollout/ep_rew_mean")])
+
+
+def _still_rising(r: Results) -> Numbers:
+    """How many n-agents runs' training return rises from episode 1,200 to 1,600: MADDPG's (all of them),
+    the example run's three returns, the recurrent critic's of how many; the two that fall (4 agents) and
+    their returns at 800, 1,200 and 1,600."""
+    points = (800, 1_200, 1_600)
+
+    def runs(arch: str) -> list[tuple[int, int, np.ndarray]]:
+        return [
+            (n, seed, returns)
+            for n in (3, 4)
+            for seed, returns in enumerate(
+                np.transpose([_training_return(r, f"partial-b20-{arch}-n{n}", e) for e in points])
+            )
+        ]
+
+    maddpg, critic = runs("maddpg"), runs("critic")
+    falls = [(n, seed, returns) for n, seed, returns in critic if returns[2] <= returns[1]]
+    return (
+        only_if(
+            len(maddpg), all(returns[2] > returns[1] for _, _, returns in maddpg), "every MADDPG run rising"
+        ),
+        *maddpg[0][2],
+        len(critic) - len(falls),
+        len(critic),
+        *only_if(
+            tuple(seed for _, seed, _ in falls),
+            [n for n, _, _ in falls] == [4, 4],
+            "two falling runs, with 4 agents",
+        ),
+        *(value for _, _, returns in falls for value in returns),
+    )
+
+
+def _critic_loss(r: Results, config: str) -> float:
+    """A configuration's critic loss late in training: the mean of its logged losses over episodes
+    1,200-1,600, mean over seeds."""
+    return float(
+        np.mean(
+            [
+                np.mean([v for e, v in log.items() if 1_200 < e <= 1_600])
+                for log in r.paper_log(config, "train/critic_loss")
+            ]
+        )
+    )
+
+
+def _paper_reward_runs(r: Results, configs: list[str]) -> Numbers:
+    """The first and last seed and the number of runs of the paper-reward configurations."""
+    seeds = [
+        seed
+        for config in configs
+        for seed in (run["run"]["seed"] for run in r.runs("paper", f"raw/{PAPER_REWARD}/{config}/seed*"))
+    ]
+    return min(seeds), max(seeds), len(seeds)
+
+
+def _paper_reward_seeds(r: Results, configs: list[str]) -> int:
+    """How many seeds each of the paper-reward ``configs`` has, as many for all."""
+    counts = {_paper_reward_runs(r, [config])[2] for config in configs}
+    return only_if(counts.pop(), not counts, f"as many seeds of each of {configs}")
+
+
+def _worst(r: Results, configs: list[str], key: str = "team_dist") -> str:
+    """The paper-reward configuration of the largest seed-mean ``key`` (a cost: the worst)."""
+    return max(configs, key=lambda config: r.paper_reward(config, key).mean())
+
+
+def _paper_reward_ms(r: Results, config: str) -> Numbers:
+    """A paper-reward configuration's team distance and difference, each mean ± std over seeds (ddof 1, as
+    the report)."""
+    return (*mean_std(r.paper_reward(config)), *mean_std(r.paper_reward(config, "team_diff")))
+
+
+def _report_row(config: str) -> str:
+    """A 2-agent, 20-message configuration's row in the paper reports (``partial, maddpg, 20 messages``)."""
+    observability, arch = config.split("-b20-")
+    return f"{observability}, {arch}, 20 messages"
+
+
+def _paper_bound(r: Results) -> float:
+    """The paper's reward's per-step cost, alike for every level of information (else NaN)."""
+    return tie(*(r.bound(level, "paper") for level in BOUND_LEVELS), spec=".4f")
+
+
+def _critic_no_better(r: Results) -> Numbers:
+    """The recurrent critic's greedy and sampled return on 3 agents seed 2, where with 3 and 4 agents it is
+    no better than MADDPG (seed means) and varies more (std over seeds)."""
+    worse = True
+    for n in (3, 4):
+        critic, maddpg = (r.greedy(f"partial-b20-{a}-n{n}", AUTHORS_BUG) for a in ("critic", "maddpg"))
+        worse &= critic.mean() <= maddpg.mean() and critic.std(ddof=1) > maddpg.std(ddof=1)
+    values = (
+        r.greedy("partial-b20-critic-n3", AUTHORS_BUG)[2],
+        r.values("partial-b20-critic-n3", "sampled_return", AUTHORS_BUG)[2],
+    )
+    return only_if(
+        values, worse, "the recurrent critic no better than MADDPG and more varying, 3 and 4 agents"
+    )
+
+
+def _paper_reward_updates(r: Results) -> int:
+    """The updates of each paper-reward run, as many for all."""
+    updates = {run["n_updates"] for run in r.runs("paper", f"raw/{PAPER_REWARD}/*/seed*")}
+    return only_if(updates.pop(), not updates, "as many updates in every paper-reward run")
+
+
+def _paper_ratio(r: Results) -> Numbers:
+    """How many times a paper-reward run's sampled episodes (its updates times its batch) the paper's
+    training samples, to the hundred: FINDINGS says "about" it."""
+    run = r.runs("paper", f"raw/{PAPER_REWARD}/partial-b20-maddpg/seed*")[0]
+    paper = run["paper_settings"]
+    sampled = paper["episodes"] * paper["updates_per_episode"] * paper["batch_size"]
+    return (round(sampled / (_paper_reward_updates(r) * run["settings"]["batch_size"]), -2),)
+
+
+def _straight_best(r: Results) -> Numbers:
+    """The straight team's greedy distance / difference (paper-reward report), below every learner's team
+    distance (training and greedy)."""
+    straight = r.cell(PAPER_REPORT, "greedy: distance", PAPER_REWARD_REFERENCE)[0]
+    learners = [config for configs in PAPER_REWARD_EXPERIMENTS.values() for config in configs]
+    best = min(min(r.paper_reward(c).mean(), r.paper_reward(c, "eval_team_dist").mean()) for c in learners)
+    values = (straight, r.cell(PAPER_REPORT, "greedy: difference", PAPER_REWARD_REFERENCE)[0])
+    return only_if(values, best > straight, "every learner's team distance above the straight team's")
 
 
 CLAIMS = [
@@ -996,6 +1350,12 @@ CLAIMS = [
     ),
     Claim(
         RESULTS,
+        "under the paper's reward every level (full information, memory, memoryless, straight) costs {:.4f} "
+        "per step",
+        lambda r: (_paper_bound(r),),
+    ),
+    Claim(
+        RESULTS,
         "full information is worth {:.3f} per step over walking straight, memory without messages {:.3f}",
         lambda r: tuple(r.bound("straight") - r.bound(level) for level in ("full", "memory")),
     ),
@@ -1077,7 +1437,10 @@ CLAIMS = [
         RESULTS,
         "every learner walks to the goal (team distance {:.3f}-{:.3f}, walking straight {:.3f})",
         lambda r: (
-            *_range(r.paper_reward_team_dist(arch) for arch in ("maddpg", "actor", "critic", "rmaddpg")),
+            *_range(
+                r.paper_reward(f"partial-b20-{arch}").mean()
+                for arch in ("maddpg", "actor", "critic", "rmaddpg")
+            ),
             *r.cell("paper/results.md", "greedy: distance", "scripted: straight to the goal, silent"),
         ),
     ),
@@ -1411,7 +1774,175 @@ CLAIMS = [
         "its hidden row moved from {:.1f} to {:.1f}",
         lambda r: (r.spread("hidden-t12000", "maddpg").mean(), r.cell(SPREAD, "hidden", "MADDPG")[0]),
     ),
-    # FINDINGS.md: the authors' bug, then the decisive run.
+    # FINDINGS.md: what memory and messages are worth (the radial model's bounds under both rewards).
+    *(
+        Claim(
+            FINDINGS,
+            f"| {label} | {{:.4f}} | {{:.4f}} |",
+            lambda r, level=level: (r.bound(level), r.bound(level, "paper")),
+        )
+        for level, label in BOUND_LEVELS.items()
+    ),
+    Claim(
+        FINDINGS,
+        "Under the paper's reward all four levels cost the same",
+        lambda r: only_if(
+            (), not np.isnan(_paper_bound(r)), "the four levels' costs alike under the paper's reward"
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "full information is worth {:.3f} per step ({:.1f} per episode) over walking straight, memory "
+        "without messages {:.3f} ({:.1f})",
+        lambda r: tuple(
+            v
+            for level in ("full", "memory")
+            for gap in (r.bound("straight") - r.bound(level),)
+            for v in (gap, 100 * gap)
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "our memoryless descent gains only {:.4f} over straight",
+        lambda r: (r.bound("straight") - r.bound("memoryless"),),
+    ),
+    Claim(
+        FINDINGS,
+        "Gaps at 4 cells per step: full-straight {:.3f} (audit 0.116), memory-straight {:.3f} (audit 0.052)",
+        lambda r: tuple(r.bound("straight") - r.bound(level) for level in ("full", "memory")),
+    ),
+    # FINDINGS.md: the scripted teams (original-reward/references-*.npz, references-paper-n2-e1000.npz).
+    Claim(
+        FINDINGS,
+        "### Scripted teams on the env ({:d} paired episodes",
+        lambda r: (len(r.paper_reference("straight")),),
+    ),
+    *(
+        Claim(
+            FINDINGS,
+            f"| {n} | {{:.1f}} | {{:.1f}} | {{:+.1f}} ± {{:.1f}} | {{:.1f}} |",
+            lambda r, n=n: (
+                r.paper_reference("straight", n).mean(),
+                r.paper_reference("wait", n).mean(),
+                *r.paired("wait", n),
+                r.paper_reference("random", n).mean(),
+            ),
+        )
+        for n in (2, 3, 4)
+    ),
+    Claim(
+        FINDINGS,
+        "waiting trades Σd² ({:.3f} -> {:.3f} per step) for a much smaller 2|Δd| ({:.3f} -> {:.3f}): the "
+        "waiting team's Euclidean team distance is *larger* than walking straight's",
+        lambda r: only_if(
+            tuple(
+                r.paper_reference(team, measure=m).mean()
+                for m in ("sq_dist", "diff2")
+                for team in ("straight", "wait")
+            ),
+            r.paper_reference("wait", measure="team_dist").mean()
+            > r.paper_reference("straight", measure="team_dist").mean(),
+            "a larger team distance waiting than walking straight",
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "the same waiting team is slightly worse than walking straight ({:.1f} vs {:.1f}, paired difference "
+        "{:+.1f} ± {:.2f};",
+        lambda r: (
+            r.paper_reference("wait", reward="paper").mean(),
+            r.paper_reference("straight", reward="paper").mean(),
+            *r.paired("wait", reward="paper"),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "waiting is worth far more ({:+.1f}, {:+.1f})",
+        lambda r: (r.paired("wait", 3)[0], r.paired("wait", 4)[0]),
+    ),
+    Claim(
+        FINDINGS,
+        "{:.1f} per episode better than walking straight on the same episodes, close to the radial model's "
+        "value of full information ({:.1f})",
+        lambda r: (r.paired("wait")[0], 100 * (r.bound("straight") - r.bound("full"))),
+    ),
+    # FINDINGS.md: the authors' bug (its runs in original-reward/raw.zip).
+    Claim(FINDINGS, "Seeds {:d}-{:d} of all {:d} configurations ({:d} runs) have finished", _bug_configs),
+    Claim(
+        FINDINGS,
+        "Greedy return on {:d} paired episodes, mean ± std over",
+        lambda r: (_paired_episodes(r),),
+    ),
+    Claim(
+        FINDINGS,
+        "mean ± std over the {:d} seeds; *vs straight* (in",
+        lambda r: (_seeds(r, BUG_CONFIGS),),
+    ),
+    *(
+        Claim(
+            FINDINGS,
+            f"| {label} | " + " | ".join(["{:.1f} ± {:.1f}", "{:.1f} ± {:.1f}", "{:.0f}"] * 2) + " |",
+            _bug_row(arch),
+        )
+        for label, arch in BUG_ROWS.items()
+    ),
+    Claim(
+        FINDINGS,
+        "| *straight to the goal (scripted)* | {:.1f} | {:.1f} | | {:.1f} | {:.1f} | |",
+        lambda r: (r.paper_reference("straight").mean(),) * 4,
+    ),
+    Claim(
+        FINDINGS,
+        "| *wait for teammate (scripted, full information)* | | | | {:.1f} | {:.1f} | |",
+        lambda r: (r.paper_reference("wait").mean(),) * 2,
+    ),
+    Claim(
+        FINDINGS,
+        "loses {:.0f}-{:.0f} per episode",
+        lambda r: _range(r.bug_cost(f"partial-b20-{arch}") for arch in STORED_OBSERVATIONS),
+    ),
+    Claim(
+        FINDINGS,
+        "(d_1 {:.2f}-{:.2f} against d_0 {:.2f}-{:.2f})",
+        lambda r: (
+            *_range(_bug_measures(r, "greedy_agent1_dist", STORED_OBSERVATIONS)),
+            *_range(_bug_measures(r, "greedy_agent0_dist", STORED_OBSERVATIONS)),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "state stored at acting time, lose {:.0f} and {:.0f}:",
+        lambda r: tuple(r.bug_cost(f"partial-b20-{arch}") for arch in STORED_STATE),
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG and the recurrent actor sit at {:.1f} / {:.1f} and {:.1f} / {:.1f}, the stored-state "
+        "recurrent critic at {:.2f} / {:.2f} and R-MADDPG at {:.2f} / {:.2f}",
+        lambda r: tuple(
+            -v
+            for arch in ("maddpg", "actor", *STORED_STATE)
+            for v in _bug_measures(r, "greedy_sq_dist", [arch]) + _bug_measures(r, "greedy_diff2", [arch])
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "the recurrent critics near -0.6), over {:d} seeds",
+        lambda r: (
+            _seeds(r, [f"partial-b20-{arch}-authorsbug" for arch in ("maddpg", "actor", *STORED_STATE)]),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "Under full observation the bug costs far less ({:.0f}-{:.0f})",
+        lambda r: _range(r.bug_cost(f"full-b20-{arch}") for arch in BUG_ROWS.values()),
+    ),
+    Claim(
+        FINDINGS,
+        "(partial: {:.1f} / {:.1f} against {:.1f} / {:.1f} for whole episodes) and the steadiest between "
+        "seeds (std {:.1f}-{:.1f} against {:.0f}-{:.0f}); whole-episode R-MADDPG varies most",
+        _replay_steadier,
+    ),
+    # FINDINGS.md: the authors' bug's replay claim, then the decisive run.
     Claim(
         FINDINGS,
         "with the authors' replay ({:.1f} ± {:.1f} and {:.1f} ± {:.1f} vs straight, standard errors over "
@@ -1429,16 +1960,24 @@ CLAIMS = [
     *(
         Claim(
             FINDINGS,
-            f"| {label} | 0-3 | {{:.1f}} ± {{:.1f}} ({', '.join(['{:.1f}'] * 4)}) | {{:+.1f}} ± {{:.1f}} |",
-            _decisive_row(config),
+            f"| {label} | 0-3 | {{:.1f}} ± {{:.1f}} ({', '.join(['{:.1f}'] * 4)}) | {{:+.1f}} ± {{:.1f}} | "
+            + ("|" if config == "partial-b20-maddpg" else "{:+.1f} ± {:.1f} |")
+            + f" {{:,.0f}}{' (CPU {:,.0f})' if cpu else note}, {{:,.0f}}, {{:,.0f}}, {{:,.0f}} s |",
+            _decisive_row(config, cpu),
         )
-        for label, config in [
-            ("MADDPG, partial", "partial-b20-maddpg"),
-            ("recurrent actor, partial", "partial-b20-actor"),
-            ("recurrent critic, partial", "partial-b20-critic"),
-            ("R-MADDPG, partial", "partial-b20-rmaddpg"),
-            ("MADDPG, full observation (control)", "full-b20-maddpg"),
+        for label, config, cpu, note in [
+            ("MADDPG, partial", "partial-b20-maddpg", True, ""),
+            ("recurrent actor, partial", "partial-b20-actor", False, " (two sessions)"),
+            ("recurrent critic, partial", "partial-b20-critic", False, ""),
+            ("R-MADDPG, partial", "partial-b20-rmaddpg", False, ""),
+            ("MADDPG, full observation (control)", "full-b20-maddpg", False, ""),
         ]
+    ),
+    Claim(
+        FINDINGS,
+        "| *straight to the goal / wait for teammate (full information)* | | {:.1f} / {:.1f} | 0 / {:+.1f} ± "
+        "{:.1f} | | |",
+        lambda r: (r.paper_reference("straight").mean(), r.paper_reference("wait").mean(), *r.paired("wait")),
     ),
     Claim(
         FINDINGS,
@@ -1475,6 +2014,346 @@ CLAIMS = [
         FINDINGS,
         "({:.1f} ± {:.1f} below the recurrent actor by the same formula)",
         lambda r: _vs_maddpg(r, "partial-b20-actor", "partial-b20-rmaddpg"),
+    ),
+    Claim(
+        FINDINGS,
+        "with a smaller 2|Δd| than straight's ({:.3f} against {:.3f}) bought with a larger Σd² ({:.3f} "
+        "against {:.3f})",
+        lambda r: tuple(
+            v
+            for key in ("diff2", "sq_dist")
+            for v in (
+                r.values("full-b20-maddpg", f"greedy_{key}").mean(),
+                r.paper_reference("straight", measure=key).mean(),
+            )
+        ),
+    ),
+    Claim(FINDINGS, "far from the scripted waiting team's {:+.1f}.", lambda r: (r.paired("wait")[0],)),
+    Claim(
+        FINDINGS,
+        "per episode over partial observation, about {:.0f} standard errors over seeds",
+        lambda r: (np.divide(*_vs_maddpg(r, "full-b20-maddpg")),),
+    ),
+    Claim(
+        FINDINGS,
+        "no learner beats straight, on average or on more than one seed (the recurrent actor's seed 1 ties "
+        "it at {:.1f})",
+        lambda r: only_if(
+            (tie(r.greedy("partial-b20-actor")[1], r.paper_reference("straight").mean()),),
+            all(
+                r.above_straight(c)[0] <= 1 and r.vs_straight(c).mean() < 0
+                for c in DECISIVE_LEARNERS
+                if c.startswith("partial")
+            ),
+            "no partial-observation learner above straight on average or on more than one seed",
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "(standard errors over {:d} seeds each)",
+        lambda r: (_seeds(r, list(DECISIVE_LEARNERS), DECISIVE),),
+    ),
+    Claim(
+        FINDINGS,
+        "within {:.0f} per episode of each other (from each run's `result.json`), except the recurrent "
+        "critic's seed 3 (greedy {:.1f}, sampled {:.1f})",
+        _greedy_vs_sampled,
+    ),
+    Claim(
+        FINDINGS,
+        "Ranked by sampled return the recurrent critic ({:.1f} ± {:.1f}) and actor ({:.1f} ± {:.1f}) are "
+        "{:.1f}-{:.1f} better than MADDPG ({:.1f} ± {:.1f})",
+        lambda r: (
+            *mean_std(r.values("partial-b20-critic", "sampled_return")),
+            *mean_std(r.values("partial-b20-actor", "sampled_return")),
+            *_range(
+                r.values(c, "sampled_return").mean() - r.values("partial-b20-maddpg", "sampled_return").mean()
+                for c in ("partial-b20-critic", "partial-b20-actor")
+            ),
+            *mean_std(r.values("partial-b20-maddpg", "sampled_return")),
+        ),
+    ),
+    Claim(FINDINGS, "by {:.0f}-{:.0f} per episode in training return", lambda r: _range(_decisive_gain(r))),
+    Claim(
+        FINDINGS,
+        ", ".join(f"{label} " + " / ".join(["{:.1f} ± {:.1f}"] * 4) for label in DECISIVE_LEARNERS.values())
+        + "; each seed's change from the first block to the last, mean ± standard error: "
+        + ", ".join(
+            f"{label} {{:+.1f}} ± {{:.1f}}"
+            for label in ("MADDPG", "actor", "critic", "R-MADDPG", "full observation")
+        ),
+        lambda r: (
+            *(
+                v
+                for config in DECISIVE_LEARNERS
+                for block in DECISIVE_BLOCKS
+                for v in r.cell(DECISIVE_REPORT, block, _report_row(config))
+            ),
+            *(
+                v
+                for config in DECISIVE_LEARNERS
+                for v in r.cell(DECISIVE_REPORT, "last - first", _report_row(config))
+            ),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "A gain of {:.0f}-{:.0f} over 4,800 episodes is small against MADDPG's {:.1f} short of straight",
+        lambda r: (*_range(_decisive_gain(r)), -r.vs_straight("partial-b20-maddpg").mean()),
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG partial moved from {:.1f} to {:.1f}, the recurrent actor from {:.1f} to {:.1f}, the "
+        "recurrent critic from {:.1f} to {:.1f}, R-MADDPG from {:.1f} to {:.1f}, full-observation MADDPG "
+        "from {:.1f} to {:.1f}: the decisive settings (batches of 64, twice the updates per episode) come "
+        "within about {:.0f} per episode of their final training return by episode 1,600",
+        lambda r: (
+            *(
+                v
+                for config in DECISIVE_LEARNERS
+                for v in (r.greedy(config, AUTHORS_BUG).mean(), r.greedy(config).mean())
+            ),
+            np.ceil(max(_decisive_gain(r))),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "(std {:.0f}-{:.0f} at 1,600 default episodes, {:.0f}-{:.0f} here)",
+        lambda r: tuple(
+            v
+            for tag in (AUTHORS_BUG, DECISIVE)
+            for v in _range(
+                r.greedy(f"partial-b20-{arch}", tag).std(ddof=1) for arch in ("actor", "critic", "rmaddpg")
+            )
+        ),
+    ),
+    # FINDINGS.md: more agents (the n-agents runs and their training logs, original-reward/raw.zip).
+    *(
+        Claim(
+            FINDINGS,
+            f"| {label} | " + " | ".join(["{:.1f} ± {:.1f}", "{:+.1f} ± {:.1f}"] * 2) + " |",
+            _n_agents_row(arch),
+        )
+        for label, arch in N_AGENTS_LEARNERS.items()
+    ),
+    Claim(
+        FINDINGS,
+        "| *straight to the goal (scripted)* | {:.1f} | 0 | {:.1f} | 0 |",
+        lambda r: tuple(r.paper_reference("straight", n).mean() for n in (3, 4)),
+    ),
+    *(
+        Claim(
+            FINDINGS,
+            f"| *{label}* | {{:.1f}} | {{:+.1f}} ± {{:.1f}} | {{:.1f}} | {{:+.1f}} ± {{:.1f}} |",
+            lambda r, team=team: tuple(
+                v for n in (3, 4) for v in (r.paper_reference(team, n).mean(), *r.paired(team, n))
+            ),
+        )
+        for team, label in (
+            ("wait", "wait for teammate (scripted, full information)"),
+            ("random", "random team"),
+        )
+    ),
+    Claim(
+        FINDINGS,
+        "At the budget that leaves the same two learners {:.0f}-{:.0f} short of straight with two agents",
+        lambda r: _range(
+            -r.vs_straight(f"partial-b20-{arch}", AUTHORS_BUG).mean() for arch in N_AGENTS_LEARNERS.values()
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG ends {:.1f}x (3 agents) and {:.1f}x (4 agents) worse than walking straight, and with 4 "
+        "agents both are about as bad as a random team (the recurrent critic worse)",
+        lambda r: only_if(
+            (r.n_agents_ratio("partial-b20-maddpg", 3), r.n_agents_ratio("partial-b20-maddpg", 4)),
+            r.greedy("partial-b20-critic-n4", AUTHORS_BUG).mean() < r.paper_reference("random", 4).mean(),
+            "the recurrent critic worse than the random team with 4 agents",
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "which grows with the team ({:+.1f} and {:+.1f})",
+        lambda r: (r.paired("wait", 3)[0], r.paired("wait", 4)[0]),
+    ),
+    Claim(
+        FINDINGS,
+        "still rises from episode 1,200 to 1,600 in all {:d} MADDPG runs (e.g. 3 agents seed 0: {:,.0f} at "
+        "800, {:,.0f} at 1,200, {:,.0f} at 1,600) and in {:d} of {:d} recurrent-critic runs; the other two "
+        "(4 agents, seeds {:d} and {:d}) fall back ({:,.0f} at 800, {:,.0f} at 1,200, {:,.0f} at 1,600 and "
+        "{:,.0f}, {:,.0f}, {:,.0f})",
+        _still_rising,
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG's critic loss (the mean of its logged losses over episodes 1,200-1,600, mean over seeds) is "
+        "{:.0f} with 3 agents and {:.0f} with 4, against {:.1f} with two (the recurrent critic's {:.0f}, "
+        "{:.0f} and {:.1f})",
+        lambda r: tuple(
+            _critic_loss(r, f"partial-b20-{arch}{n}")
+            for arch in N_AGENTS_LEARNERS.values()
+            for n in ("-n3", "-n4", "")
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "The recurrent critic is no better than MADDPG here and varies far more between seeds (greedy "
+        "{:,.0f} against sampled {:,.0f} on 3 agents seed 2)",
+        _critic_no_better,
+    ),
+    Claim(
+        FINDINGS,
+        "`decisive` is complete at {:d} seeds of each learner ({:d} runs)",
+        lambda r: (
+            _seeds(r, list(DECISIVE_LEARNERS), DECISIVE),
+            sum(len(r.paper(DECISIVE, c)) for c in DECISIVE_LEARNERS),
+        ),
+    ),
+    # FINDINGS.md, part 2: the paper-reward reproduction (paper/raw.zip, paper/results.md).
+    *(
+        Claim(
+            FINDINGS,
+            f"| {experiment}{detail} | paper | {{:d}}-{{:d}} | {{:d}} |",
+            lambda r, configs=configs: _paper_reward_runs(r, configs),
+        )
+        for experiment, detail, configs in (
+            (
+                "observability",
+                " (5 learners x full/partial, 20 messages)",
+                PAPER_REWARD_EXPERIMENTS["observability"],
+            ),
+            (
+                "maddpg-budget",
+                " (MADDPG 50/100/200 messages; 20 shared with observability)",
+                PAPER_REWARD_EXPERIMENTS["maddpg-budget"],
+            ),
+            (
+                "rmaddpg-budget",
+                " (R-MADDPG 0/2/4/10/50/100; 20 shared)",
+                PAPER_REWARD_EXPERIMENTS["rmaddpg-budget"],
+            ),
+            (
+                "buffer",
+                " (25-step sequences: stored, zero, stored + 10-step burn-in)",
+                PAPER_REWARD_EXPERIMENTS["buffer"],
+            ),
+        )
+    ),
+    Claim(
+        FINDINGS,
+        "8 updates per 16 episodes ({:d} updates per run)",
+        lambda r: (_paper_reward_updates(r),),
+    ),
+    Claim(
+        FINDINGS,
+        "one update per episode: about {:.0f} times as many sampled steps",
+        _paper_ratio,
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG {:.3f} team distance / {:.3f} difference ({:.0f} s, {:.0f} s CPU), R-MADDPG {:.3f} / {:.3f} "
+        "({:.0f} s, {:.0f} s CPU)",
+        lambda r: tuple(
+            r.paper_reward(f"partial-b20-{arch}", key)[0]
+            for arch in ("maddpg", "rmaddpg")
+            for key in ("team_dist", "team_diff", "wall_clock_s", "train_cpu_s")
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "Under partial observation with 20 messages ({:d} seeds, last 100 training episodes), team distance "
+        "/ difference: recurrent critic {:.3f} ± {:.3f} / {:.3f} ± {:.3f}, MADDPG {:.3f} ± {:.3f} / {:.3f} ± "
+        "{:.3f}, recurrent actor {:.3f} ± {:.3f} / {:.3f} ± {:.3f}, R-MADDPG {:.3f} ± {:.3f} / {:.3f} ± "
+        "{:.3f}. All four learn to go to the goal (random team: {:.2f} / {:.2f}), and their spread ({:.3f} "
+        "to {:.3f})",
+        lambda r: (
+            _paper_reward_seeds(r, [f"partial-b20-{arch}" for arch in PAPER_REWARD_LEARNERS]),
+            *(
+                v
+                for arch in ("critic", "maddpg", "actor", "rmaddpg")
+                for v in _paper_reward_ms(r, f"partial-b20-{arch}")
+            ),
+            *r.cell(PAPER_REPORT, "greedy: distance", "random team"),
+            *r.cell(PAPER_REPORT, "greedy: difference", "random team"),
+            *_range(r.paper_reward(f"partial-b20-{arch}").mean() for arch in PAPER_REWARD_LEARNERS),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "With the greedy policy R-MADDPG is the worst of the four ({:.3f} / {:.3f})",
+        lambda r: only_if(
+            tuple(
+                r.paper_reward("partial-b20-rmaddpg", f"eval_{key}").mean()
+                for key in ("team_dist", "team_diff")
+            ),
+            _worst(r, [f"partial-b20-{a}" for a in PAPER_REWARD_LEARNERS], "eval_team_dist")
+            == "partial-b20-rmaddpg",
+            "R-MADDPG's greedy team distance the largest of the four",
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "Under full observation all four match ({:.3f}-{:.3f} / {:.3f}-{:.3f})",
+        lambda r: tuple(
+            v
+            for key in ("team_dist", "team_diff")
+            for v in _range(r.paper_reward(f"full-b20-{a}", key).mean() for a in PAPER_REWARD_LEARNERS)
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG on 4 stacked frames is the worst learner in both settings ({:.3f} partial, {:.3f} full)",
+        lambda r: only_if(
+            tuple(r.paper_reward(f"{o}-b20-maddpg-fs4").mean() for o in ("partial", "full")),
+            all(
+                _worst(r, [f"{o}-b20-{a}" for a in ("maddpg-fs4", *PAPER_REWARD_LEARNERS)])
+                == f"{o}-b20-maddpg-fs4"
+                for o in ("partial", "full")
+            ),
+            "stacked frames the worst in both settings",
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "MADDPG improves slightly with more messages ({:.3f} at 20, {:.3f} at 200); R-MADDPG shows no trend "
+        "from 0 to 100 messages ({:.2f}-{:.2f}, {:d} seeds)",
+        lambda r: (
+            r.paper_reward("partial-b20-maddpg").mean(),
+            r.paper_reward("partial-b200-maddpg").mean(),
+            *_range(
+                r.paper_reward(c).mean()
+                for c in (*PAPER_REWARD_EXPERIMENTS["rmaddpg-budget"], "partial-b20-rmaddpg")
+            ),
+            _paper_reward_seeds(r, PAPER_REWARD_EXPERIMENTS["rmaddpg-budget"]),
+        ),
+    ),
+    Claim(
+        FINDINGS,
+        "The scripted straight-to-goal team (greedy {:.3f} / {:.3f}) is better than every learner",
+        _straight_best,
+    ),
+    Claim(
+        FINDINGS,
+        "beats the straight-to-goal team's {:.3f}",
+        lambda r: r.cell(PAPER_REPORT, "greedy: difference", PAPER_REWARD_REFERENCE),
+    ),
+    Claim(
+        FINDINGS,
+        "Replay options (R-MADDPG, partial, {:d} seeds, equal trained steps per update): 25-step sequences "
+        "with a 10-step burn-in {:.3f} / {:.3f}, stored state {:.3f} / {:.3f}, zero state {:.3f} / {:.3f}, "
+        "whole episodes ({:d} seeds) {:.3f} / {:.3f}",
+        lambda r: (
+            _paper_reward_seeds(r, PAPER_REWARD_EXPERIMENTS["buffer"]),
+            *(
+                v
+                for buffer in ("-burn-in", "-stored", "-zero")
+                for key in ("team_dist", "team_diff")
+                for v in (r.paper_reward(f"partial-b20-rmaddpg{buffer}", key).mean(),)
+            ),
+            _paper_reward_seeds(r, ["partial-b20-rmaddpg"]),
+            r.paper_reward("partial-b20-rmaddpg").mean(),
+            r.paper_reward("partial-b20-rmaddpg", "team_diff").mean(),
+        ),
     ),
 ]
 

@@ -4,6 +4,7 @@ a number that no longer matches the data, or a checked sentence that is gone."""
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from benchmarks import headline
@@ -93,3 +94,9 @@ def test_missing_data_is_reported(tmp_path: Path) -> None:
     assert len(problems) == 1 and str(problems[0]).startswith(
         "README.md:2: the data gives no 'scores {:.1f}'"
     )
+
+
+def test_tie_needs_every_value_to_print_the_same() -> None:
+    """``tie`` gives the first value where all print alike (the paper reward's four levels), else NaN."""
+    assert headline.tie(0.47851, 0.47849, 0.47853, spec=".4f") == 0.47851
+    assert np.isnan(headline.tie(0.47851, 0.47849, 0.47861, spec=".4f"))
