@@ -334,7 +334,7 @@ def report(out: Path) -> None:
                 f"{np.median(entries[name]['train_s']):.0f} | {commits} |"
             )
         lines += reference_rows(references, 7)
-        lines += ["" if results else "No runs yet.", ""]
+        lines += [""] if results else ["", "No runs yet.", ""]
         ratios = midpoint_ratios(entries)
         partial = partial_peers(out, task, midpoint)
         lines += ratio_lines(ratios) + partial_peer_lines(partial)

@@ -167,7 +167,8 @@ def reference_returns(task: str, root: Path) -> dict[str, np.ndarray]:
     path = root / STUDY / "references" / f"{task}.npz"
     names = list(reference_teams(task))
     if path.is_file():
-        cached = dict(np.load(path))
+        # float64, as the learners' returns: a float32 mean can round the other way in the tables
+        cached = {name: values.astype(float) for name, values in np.load(path).items()}
         if list(cached) == names and all(len(v) == EVAL_EPISODES for v in cached.values()):
             return cached
     out = {name: returns_of(team, task, EVAL_EPISODES) for name, team in reference_teams(task).items()}
@@ -351,7 +352,7 @@ def report(out: Path) -> None:
         for name, values in references.items():  # three decimals: LBF's team returns are at most 0.5
             team = mean_and_error(values)
             lines.append(f"| *{name}* | {_value(team)} (episodes) " + "| " * 8 + "|")
-        lines += ["" if results else "No runs yet.", ""]
+        lines += [""] if results else ["", "No runs yet.", ""]
         epymarl, epymarl_entries = epymarl_lines(task, results, references)
         lines += epymarl
         summary[task] = {

@@ -309,7 +309,7 @@ def report(out: Path) -> None:
                 f"{random[0]:+.1f} ± {random[1]:.1f} | {train_s:.0f} |"
             )
         lines += reference_rows(references, 4)
-        lines += ["" if results else "No runs yet.", ""]
+        lines += [""] if results else ["", "No runs yet.", ""]
         summary[task] = {
             "learners": entries,
             "references": {name: float(values.mean()) for name, values in references.items()},
