@@ -87,6 +87,11 @@ def test_a_study_command_trains_its_grid_seed_by_seed_then_reports(tmp_path, cap
     assert [Run("s", "task", "learner", 0)] == CALLS and reported == [tmp_path / "s"]
     study.main(["report", "--out", str(tmp_path)])
     assert [Run("s", "task", "learner", 0)] == CALLS and reported == [tmp_path / "s"] * 2  # nothing trained
+    study.main(["run", "--seeds", "3", "--first-seed", "2", "--allow-dirty", "--out", str(tmp_path)])
+    assert CALLS[1:] == [Run("s", "task", "learner", 2)]  # a second lane's seeds only
+    with pytest.raises(SystemExit):
+        study.main(["run", "--seeds", "2", "--first-seed", "2"])
+    assert "argument --first-seed: 2; expected 0 <= K < --seeds (2)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         study.main(["run", "--seeds", "0"])
     assert "argument --seeds: 0; expected an integer >= 1" in capsys.readouterr().err

@@ -84,11 +84,12 @@ class Study:
     default_learners: Sequence[str] = ()
     commands: Mapping[str, Callable[[argparse.Namespace], None]] = field(default_factory=dict)
 
-    def runs(self, tasks: Sequence[str], learners: Sequence[str], seeds: int) -> list[Run]:
-        """Seed by seed, so that a sweep cut short holds complete comparisons over its first seeds."""
+    def runs(self, tasks: Sequence[str], learners: Sequence[str], seeds: int, first: int = 0) -> list[Run]:
+        """Seed by seed from ``first`` to ``seeds - 1``, so that a sweep cut short holds complete comparisons
+        over its first seeds."""
         return [
             Run(self.name, task, learner, seed)
-            for seed in range(seeds)
+            for seed in range(first, seeds)
             for task in tasks
             for learner in learners
         ]
@@ -114,16 +115,26 @@ class Study:
         parser.add_argument(
             "--seeds", type=int, default=self.seeds, help="seeds 0..N-1 of every task and learner"
         )
+        parser.add_argument(
+            "--first-seed",
+            type=int,
+            default=0,
+            help="train seeds K..N-1 only: a second lane trains the later seeds beside a first one",
+        )
         add_sweep_arguments(parser)
         parser.add_argument("--out", type=Path, default=ROOT, help=f"results go to OUT/{self.name}")
         args = parser.parse_args(argv)
         if args.seeds < 1:
             parser.error(f"argument --seeds: {args.seeds}; expected an integer >= 1")
+        if not 0 <= args.first_seed < args.seeds:
+            parser.error(
+                f"argument --first-seed: {args.first_seed}; expected 0 <= K < --seeds ({args.seeds})"
+            )
         check_sweep_arguments(parser, args)
         if args.command in self.commands:
             self.commands[args.command](args)
             return
         if args.command == "run":
-            runs = self.runs(args.tasks, args.learners, args.seeds)
+            runs = self.runs(args.tasks, args.learners, args.seeds, args.first_seed)
             sweep(runs, self.train, args.out, args.jobs, args.ray, args.gpus_per_run, args.allow_dirty)
         self.report(args.out / self.name)

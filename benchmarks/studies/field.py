@@ -49,8 +49,9 @@ from benchmarks.studies.mpe import (
     returns_of,
     task_results,
 )
-from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3
+from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_multiagent_vec_env
 from sb3_rmaddpg.envs.mpe_scripted import REFERENCE_TEAMS
+from sb3_rmaddpg.envs.rewards import TeamReward
 
 STUDY = "field"
 STEPS = 2_000_000
@@ -69,7 +70,12 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     "rmaddpg": ("R-MADDPG", "tab:green", RecurrentMADDPG, "LstmPolicy", {}),
     "rmaddpg-gru": ("R-MADDPG, GRU cells", "tab:cyan", RecurrentMADDPG, "LstmPolicy", {"rnn_type": "gru"}),
     "rmatd3": ("RecurrentMATD3", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
+    "rmaddpg-team": ("R-MADDPG, team reward", "tab:purple", RecurrentMADDPG, "LstmPolicy", {}),
 }
+#: Learners whose agents are all trained on the team's reward (:class:`~sb3_rmaddpg.envs.rewards.TeamReward`:
+#: the mean over the agents' rewards, EPyMARL's common reward up to scale) instead of each on its own. They
+#: are scored on the task as shipped, whose team return is the same.
+TEAM_REWARD = ("rmaddpg-team",)
 #: learner -> (label, colour) of the field's learners that the report shows beside ours: run by their own
 #: code (the module named in the docstring), whose ``result.json`` has this study's shape.
 PEERS: dict[str, tuple[str, str]] = {
@@ -79,9 +85,17 @@ PEERS: dict[str, tuple[str, str]] = {
 ROWS: dict[str, tuple[str, str]] = {**{name: entry[:2] for name, entry in LEARNERS.items()}, **PEERS}
 
 
+def team_reward_task(task: str, **kwargs: Any) -> TeamReward:
+    """The task as shipped, every agent rewarded with the team's reward."""
+    return TeamReward(TASKS[task](**kwargs))
+
+
 def make_model(learner: str, task: str, seed: int) -> RecurrentMATD3:
     _, _, algorithm, policy, policy_kwargs = LEARNERS[learner]
-    env = make_env(task, N_ENVS, seed)
+    if learner in TEAM_REWARD:
+        env = make_multiagent_vec_env(partial(team_reward_task, task), n_envs=N_ENVS, seed=seed)
+    else:
+        env = make_env(task, N_ENVS, seed)
     return algorithm(policy, env, seed=seed, policy_kwargs=policy_kwargs, **FIELD_KWARGS)
 
 
@@ -123,6 +137,7 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
             "policy_kwargs": policy_kwargs,
             **FIELD_KWARGS,
         },
+        reward="team" if run.learner in TEAM_REWARD else "own",
     )
 
 
