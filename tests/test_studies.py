@@ -11,6 +11,7 @@ import pytest
 
 from benchmarks.harness.runner import read_result
 from benchmarks.studies import action_encoding, fixed_point
+from sb3_rmaddpg.envs.mpe_scripted import REFERENCE_TEAMS
 
 
 def table_row(table: str, first_cell: str) -> list[str]:
@@ -211,3 +212,17 @@ def test_word_values_are_the_speakers_critic_on_each_word_with_the_listeners_mov
     monkeypatch.setattr(policy, "critic_input", "state")
     with pytest.raises(ValueError, match="critic of observations"):
         comm_levers.word_values(policy, obs, encoding, policy.initial_state(3).critic, speaker)
+
+
+def test_the_reference_channel_tells_the_talking_team_from_the_one_that_ignores_it(tmp_path: Path) -> None:
+    """``field channel``: words that name the goals carry log2 3 bits and send each agent to its own goal;
+    a team that ignores the channel carries none and ends at its goal by chance (1/3)."""
+    from benchmarks.studies import field
+
+    field.FIELD.main(["channel", "--out", str(tmp_path)])
+    found = json.loads((tmp_path / "field" / "channel.json").read_text())
+    talking, ignoring = (found[name]["scripted"] for name in REFERENCE_TEAMS["simple_reference"])
+    assert talking["mi_goal_word"] > 1.5 and talking["at_goal"] > 0.95
+    assert ignoring["mi_goal_word"] == 0.0 and 0.2 < ignoring["at_goal"] < 0.5
+    table = field.channel_lines(tmp_path / "field")
+    assert f"| *say the other's goal* | scripted | {talking['mi_goal_word']:.2f} |" in "\n".join(table)

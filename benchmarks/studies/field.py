@@ -38,9 +38,9 @@ import torch as th
 
 from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_until, save_curves
-from benchmarks.harness.evaluation import mean_and_error, over_seeds
+from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, over_seeds
 from benchmarks.harness.runner import Run, save_run, write_json
-from benchmarks.studies.comm_levers import BASE_KWARGS, LEVERS, comm_point
+from benchmarks.studies.comm_levers import BASE_KWARGS, LEVERS, comm_point, mutual_information
 from benchmarks.studies.mpe import (
     TASKS,
     make_env,
@@ -50,7 +50,7 @@ from benchmarks.studies.mpe import (
     task_results,
 )
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_multiagent_vec_env
-from sb3_rmaddpg.envs.mpe_scripted import REFERENCE_TEAMS
+from sb3_rmaddpg.envs.mpe_scripted import N_MOVES, REFERENCE_SLICES, REFERENCE_TEAMS
 from sb3_rmaddpg.envs.rewards import TeamReward
 
 STUDY = "field"
@@ -288,6 +288,82 @@ def code_of(result: dict[str, Any]) -> str:
     return f"{code} ({peer['repository']}@{str(peer['commit'])[:7]})" if peer else code
 
 
+def reference_channel(model: Any, episodes: int) -> dict[str, float]:
+    """Play the first ``episodes`` fixed episodes of simple_reference greedily and measure both halves of its
+    channel: whether the words name the goals, and whether the agents go where they are told.
+
+    Each agent sees the colour of the *other* agent's goal landmark (colour k is landmark k) and says one of
+    10 words with its move (``word * N_MOVES + move``).
+
+    :return: ``mi_goal_word``: bits between the colour an agent sees and the word it says, over steps and
+        episodes, averaged over the agents (log2 3 = 1.58 for words that name the goals); ``at_goal``: the
+        share of agents whose last observation has their own goal as the nearest landmark (1.0 for the
+        scripted team that talks, about 1/3 for agents that ignore the words)
+    """
+    env = make_env("simple_reference", episodes, EVAL_SEED_OFFSET)
+    obs, state, starts = env.reset(), None, np.ones(episodes, dtype=bool)
+    agents = sorted(obs)
+    goal_word: dict[str, list[tuple[int, int]]] = {agent: [] for agent in agents}
+    for _ in range(25):
+        last = obs
+        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=True)
+        starts = np.zeros(episodes, dtype=bool)
+        for agent in agents:
+            colours = obs[agent][:, REFERENCE_SLICES["goal_colour"]].argmax(-1)
+            goal_word[agent] += [(int(c), int(joint[agent]) // N_MOVES) for c, joint in zip(colours, actions)]
+        obs, _, _, _ = env.step(actions)
+    at_goal = []
+    for agent, other in zip(agents, agents[::-1]):
+        landmarks = last[agent][:, REFERENCE_SLICES["landmarks"]].reshape(episodes, -1, 2)
+        own_goal = last[other][:, REFERENCE_SLICES["goal_colour"]].argmax(-1)
+        at_goal.append(np.linalg.norm(landmarks, axis=-1).argmin(-1) == own_goal)
+    return {
+        "mi_goal_word": float(np.mean([mutual_information(pairs) for pairs in goal_word.values()])),
+        "at_goal": float(np.mean(at_goal)),
+    }
+
+
+def channel(args: Any) -> None:
+    """``channel``: :func:`reference_channel` of every trained simple_reference model here (models are not
+    committed: this measures the runs trained on this machine) on :data:`CURVE_EPISODES` fixed episodes, and
+    of the two scripted teams, into ``channel.json``, which the report shows."""
+    out = args.out / STUDY
+    found: dict[str, dict[str, dict[str, float]]] = {}
+    for name, team in REFERENCE_TEAMS["simple_reference"].items():
+        found[name] = {"scripted": reference_channel(team(), CURVE_EPISODES)}
+    for learner, (_, _, algorithm, _, _) in LEARNERS.items():
+        for path in sorted((out / "raw" / "simple_reference" / learner).glob("seed*/model.zip")):
+            model = algorithm.load(path, device="cpu")
+            found.setdefault(learner, {})[path.parent.name] = reference_channel(model, CURVE_EPISODES)
+    write_json(out / "channel.json", found)
+    for name, seeds in found.items():
+        for seed, stats in seeds.items():
+            mi, at_goal = stats["mi_goal_word"], stats["at_goal"]
+            print(f"{name} {seed}: I(goal; word) {mi:.2f} bits, at goal {at_goal:.2f}")
+
+
+def channel_lines(out: Path) -> list[str]:
+    """The report's table of ``channel.json`` (written by the ``channel`` command), if there is one."""
+    path = out / "channel.json"
+    if not path.is_file():
+        return []
+    found = json.loads(path.read_text())
+    lines = [
+        "The channel on simple_reference (`python -m benchmarks.studies.field channel`, greedy, the first "
+        f"{CURVE_EPISODES} fixed episodes): *I(goal; word)*, bits between the goal colour an agent sees "
+        "and the word it says (log2 3 = 1.58 for words that name the goals), mean over the two agents; "
+        "*at goal*, the share of agents ending nearest their own goal (1/3 by chance).",
+        "",
+        "| learner or team | seed | I(goal; word) | at goal |",
+        "|---|---|---|---|",
+    ]
+    for name, seeds in found.items():
+        label = ROWS[name][0] if name in ROWS else f"*{name}*"
+        for seed, stats in seeds.items():
+            lines.append(f"| {label} | {seed} | {stats['mi_goal_word']:.2f} | {stats['at_goal']:.2f} |")
+    return [*lines, ""]
+
+
 def report(out: Path) -> None:
     """``results.md``, ``summary.json`` and ``curves.png`` (one panel per task) from the finished runs."""
     out.mkdir(parents=True, exist_ok=True)
@@ -353,6 +429,8 @@ def report(out: Path) -> None:
         ratios = midpoint_ratios(entries)
         partial = partial_peers(out, task, midpoint)
         lines += ratio_lines(ratios) + partial_peer_lines(partial)
+        if task == "simple_reference":
+            lines += channel_lines(out)
         summary[task] = {
             "learners": entries,
             "midpoint_ratios": ratios,
@@ -388,7 +466,15 @@ def report(out: Path) -> None:
     print("\n".join(lines))
 
 
-FIELD = Study(STUDY, __doc__.split("\n", 1)[0], list(TASKS), list(LEARNERS), train, report)
+FIELD = Study(
+    STUDY,
+    __doc__.split("\n", 1)[0],
+    list(TASKS),
+    list(LEARNERS),
+    train,
+    report,
+    commands={"channel": channel},
+)
 
 if __name__ == "__main__":
     FIELD.main()
