@@ -19,17 +19,20 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 import yaml
 from optuna.trial import TrialState
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_rmaddpg.zoo import compare_defaults, train, tune
+from sb3_rmaddpg.zoo import compare_defaults, enjoy, train, tune
 from sb3_rmaddpg.zoo import worker as zoo_worker
 from sb3_rmaddpg.zoo.cli import StoreDict
 from sb3_rmaddpg.zoo.study import StudyFull, check_room
 from sb3_rmaddpg.zoo.utils import (
     ALGOS,
+    ZooEnv,
     fail_orphaned_trials,
     journal_heartbeat,
     make_model,
@@ -584,3 +587,162 @@ def test_the_zoos_speaker_listener_entry_is_the_field_studys_setting() -> None:
     assert ALGOS["rmaddpg"] is algorithm and hyperparams.pop("policy") == policy and not policy_kwargs
     assert hyperparams.pop("n_envs") == field.N_ENVS and hyperparams.pop("n_timesteps") <= field.STEPS
     assert hyperparams == field.FIELD_KWARGS
+
+
+REFERENCE = "mpe2.simple_reference_v3"
+TEAM_REWARD = "sb3_rmaddpg.envs.rewards.TeamReward"
+#: A few seconds on simple_reference: 10-step episodes, 240 steps of 2 envs, updates from step 120.
+REFERENCE_ENTRY = {
+    "policy": "LstmPolicy",
+    "n_timesteps": 240,
+    "n_envs": 2,
+    "learning_starts": 120,
+    "batch_size": 4,
+    "train_freq": 10,
+    "env_kwargs": {"max_cycles": 10},
+}
+
+
+class InfoLog(VecEnvWrapper):
+    """A VecEnv that keeps the infos of its steps."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.infos: list[dict] = []
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.infos.extend(infos)
+        return obs, rewards, dones, infos
+
+
+@contextlib.contextmanager
+def logged_envs() -> Iterator[list[InfoLog]]:
+    """Every VecEnv the zoo makes meanwhile (:meth:`ZooEnv.make`), in order, logging its infos."""
+    made: list[InfoLog] = []
+    make = ZooEnv.make
+
+    def logged(self: ZooEnv, *args) -> InfoLog:
+        made.append(InfoLog(make(self, *args)))
+        return made[-1]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(ZooEnv, "make", logged)
+        yield made
+
+
+def agent_rewards(env: InfoLog) -> np.ndarray:
+    """Each step's reward of each agent, as the env reported them: (steps x envs, agents)."""
+    return np.stack([info["agent_rewards"] for info in env.infos])
+
+
+Runs = dict[str, tuple[Path, InfoLog, InfoLog]]
+
+
+@pytest.fixture(scope="module")
+def wrapped_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Runs]:
+    """``zoo.train`` on simple_reference from an entry without ``env_wrapper``, with TeamReward and with
+    TeamReward summing (runs 1, 2, 3): per run, its folder and its training and evaluation envs."""
+    logs = tmp_path_factory.mktemp("wrapped")
+    wrappers = {"none": None, "mean": TEAM_REWARD, "sum": {TEAM_REWARD: {"aggregate": "sum"}}}
+    runs = {}
+    for name, env_wrapper in wrappers.items():
+        conf = logs / f"{name}.yml"
+        entry = REFERENCE_ENTRY if env_wrapper is None else {**REFERENCE_ENTRY, "env_wrapper": env_wrapper}
+        conf.write_text(yaml.safe_dump({REFERENCE: entry}))
+        argv = ["--env", REFERENCE, "--conf-file", str(conf), "--log-folder", str(logs), "-v", "0"]
+        with logged_envs() as made, contextlib.redirect_stdout(io.StringIO()):
+            run = train.main([*argv, "--eval-freq", "120", "--eval-episodes", "2", "--num-threads", "1"])
+        _, env, eval_env = made  # the check of the env at parse time, then the run's two
+        runs[name] = (run, env, eval_env)
+    return logs, runs
+
+
+def test_an_entrys_env_wrapper_wraps_the_training_and_evaluation_envs(
+    wrapped_runs: tuple[Path, Runs],
+) -> None:
+    """``env_wrapper: sb3_rmaddpg.envs.rewards.TeamReward`` gives every agent of the training and the
+    evaluation env the team's reward; without it the agents' rewards differ (simple_reference's local
+    term is another agent's distance). The run records it in its config.yml, and the model trained."""
+    _, runs = wrapped_runs
+    for env in runs["none"][1:]:
+        plain = agent_rewards(env)
+        assert not np.allclose(plain[:, 0], plain[:, 1])
+    # 240 timesteps; 2 evaluations of 2 episodes of 10 steps
+    for env, steps in zip(runs["mean"][1:], (240, 40)):
+        rewards = agent_rewards(env)
+        assert len(rewards) == steps and np.array_equal(rewards[:, 0], rewards[:, 1])
+    run = runs["mean"][0]
+    assert yaml.safe_load((run / "config.yml").read_text())["env_wrapper"] == TEAM_REWARD
+    assert "env_wrapper" not in yaml.safe_load((runs["none"][0] / "config.yml").read_text())
+    model = ALGOS["rmaddpg"].load(run / f"{REFERENCE}.zip")
+    assert model.num_timesteps == 240 and model._n_updates > 0
+
+
+def test_an_env_wrappers_kwargs_reach_it(wrapped_runs: tuple[Path, Runs]) -> None:
+    """``{TeamReward: {aggregate: sum}}``: every agent gets the sum of the agents' rewards. Before learning
+    starts (120 steps) the runs take the same random actions on the same seeded episodes, so the steps
+    compare one to one with the unwrapped run's."""
+    _, runs = wrapped_runs
+    before = 120  # timesteps of 2 envs before the first update: the first 120 infos of each run
+    plain, mean, summed = (agent_rewards(runs[name][1])[:before] for name in ("none", "mean", "sum"))
+    np.testing.assert_allclose(mean, np.repeat(plain.mean(axis=1, keepdims=True), 2, axis=1), rtol=1e-5)
+    np.testing.assert_allclose(summed, np.repeat(plain.sum(axis=1, keepdims=True), 2, axis=1), rtol=1e-5)
+    config = yaml.safe_load((runs["sum"][0] / "config.yml").read_text())
+    assert config["env_wrapper"] == {TEAM_REWARD: {"aggregate": "sum"}}
+
+
+def test_enjoy_replays_a_run_inside_its_env_wrapper(wrapped_runs: tuple[Path, Runs]) -> None:
+    """enjoy rebuilds the env of the run it plays from the run's config.yml: the summing TeamReward's run
+    (the latest) and the unwrapped one (run 1)."""
+    logs, runs = wrapped_runs
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        summed = enjoy.main(["--env", REFERENCE, "-f", str(logs), "-n", "2"])
+        plain = enjoy.main(["--env", REFERENCE, "-f", str(logs), "-n", "2", "--exp-id", "1"])
+    played = (
+        f"{runs['sum'][0] / REFERENCE}.zip: 2 episode(s) of {REFERENCE} with env_kwargs {{'max_cycles': 10}}"
+    )
+    assert f"{played} inside env_wrapper {{'{TEAM_REWARD}': {{'aggregate': 'sum'}}}}" in out.getvalue()
+    for episode in summed:
+        first, second = episode["agent_returns"].values()
+        assert episode["length"] == 10 and first == pytest.approx(second)
+        assert episode["return"] == pytest.approx(first, rel=1e-5)  # the team reward: the agents' sum
+    assert all(len(set(episode["agent_returns"].values())) == 2 for episode in plain)
+
+
+def test_a_study_records_its_env_wrapper_and_a_trials_rerun_takes_it(tmp_path: Path) -> None:
+    """Trials train inside the wrapper of the study's entry (here --hyperparams), which the trial's and the
+    study's records keep; ``train --trial-id`` wraps the env as the trial did, whatever its entry says."""
+    conf = tmp_path / "conf.yml"
+    entry = {key: value for key, value in REFERENCE_ENTRY.items() if key != "n_timesteps"}
+    conf.write_text(yaml.safe_dump({REFERENCE: entry}))
+    common = ["--env", REFERENCE, "--conf-file", str(conf), "--n-timesteps", "160", "--eval-episodes", "2"]
+    out = io.StringIO()
+    with logged_envs() as made, contextlib.redirect_stdout(out):
+        study = tune.main(
+            [
+                *(*common, "--hyperparams", f"env_wrapper:{TEAM_REWARD}", "--batch-sizes", "4"),
+                *("--n-evaluations", "1", "--n-trials", "1", "--num-threads", "1", "--pruner", "none"),
+                *("--log-folder", str(tmp_path)),
+            ]
+        )
+    (trial,) = study.get_trials(states=(TrialState.COMPLETE,))
+    assert trial.user_attrs["hyperparams"]["env_wrapper"] == TEAM_REWARD
+    assert study.user_attrs["config"]["hyperparams"]["env_wrapper"] == TEAM_REWARD
+    assert f"env_wrapper: {TEAM_REWARD}" in out.getvalue().split(ENTRY_HEADING, 1)[1]  # the printed entry
+    for env in made[-2:]:  # the trial's training and evaluation envs
+        rewards = agent_rewards(env)
+        assert len(rewards) and np.array_equal(rewards[:, 0], rewards[:, 1])
+
+    journal = next(tmp_path.glob("rmaddpg/studies/*/journal.log"))
+    trial_id = ["--trial-id", "0", "--storage", str(journal), "--study-name", study.study_name]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        run = train.main([*common, *trial_id, "--log-folder", str(tmp_path), "-v", "0"])
+    printed = f"Env wrapper of the trial (--trial-id 0) of study {study.study_name!r}: {TEAM_REWARD}"
+    assert printed in out.getvalue()
+    assert yaml.safe_load((run / "config.yml").read_text())["env_wrapper"] == TEAM_REWARD

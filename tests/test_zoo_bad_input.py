@@ -7,8 +7,54 @@ from pathlib import Path
 import optuna
 import pytest
 
-from sb3_rmaddpg.zoo import enjoy, train, tune
-from sb3_rmaddpg.zoo.utils import make_storage
+from sb3_rmaddpg.zoo import compare_defaults, enjoy, train, tune, utils
+from sb3_rmaddpg.zoo.utils import ZooEnv, make_storage, resolve_env
+
+TEAM_REWARD = "sb3_rmaddpg.envs.rewards.TeamReward"
+CLIP = "gymnasium.wrappers.ClipReward"
+#: Values of an entry's env_wrapper (as --hyperparams env_wrapper:VALUE) and what their error says.
+BAD_ENV_WRAPPERS = {
+    "wrong path": (
+        f"{TEAM_REWARD}s",
+        f"env_wrapper='{TEAM_REWARD}s' cannot be imported (did you mean '{TEAM_REWARD}'?)",
+    ),
+    "wrong module": (
+        "sb3_rmaddpg.envs.reward:TeamReward",
+        "env_wrapper='sb3_rmaddpg.envs.reward:TeamReward' cannot be imported (did you mean",
+    ),
+    "not callable": (
+        "sb3_rmaddpg.envs.rewards.AGGREGATES",
+        "env_wrapper='sb3_rmaddpg.envs.rewards.AGGREGATES' is a tuple, not callable",
+    ),
+    "a module": (
+        "sb3_rmaddpg.envs.rewards",
+        "env_wrapper='sb3_rmaddpg.envs.rewards' is a module, not callable",
+    ),
+    "no path": ("TeamReward", "env_wrapper='TeamReward' is not an import path; expected 'module.Wrapper'"),
+    "a number": (
+        "3",
+        "env_wrapper=3; expected 'module.Wrapper', {'module.Wrapper': {kwarg: value}} or a list",
+    ),
+    "two keys": (
+        f"[{{'{TEAM_REWARD}': {{}}, 'os.getcwd': {{}}}}]",
+        f"env_wrapper={{'{TEAM_REWARD}': {{}}, 'os.getcwd': {{}}}}; expected 'module.Wrapper'",
+    ),
+    "kwargs not a mapping": (
+        f"{{'{TEAM_REWARD}': 'sum'}}",
+        f"env_wrapper={{'{TEAM_REWARD}': 'sum'}}: the kwargs of '{TEAM_REWARD}' are 'sum'; expected a",
+    ),
+    "on the batched arrival task": (
+        TEAM_REWARD,
+        f"env_wrapper='{TEAM_REWARD}': sb3_rmaddpg/SimultaneousArrival-v0 is made as one batched VecEnv "
+        "(every copy in one NumPy call per step), which takes no env_wrapper",
+    ),
+}
+ENV_WRAPPER_CASES = {
+    f"hyperparams env_wrapper {name}": (["--hyperparams", f"env_wrapper:{value}"], "--hyperparams", message)
+    for name, (value, message) in BAD_ENV_WRAPPERS.items()
+}
+#: Options that lay --hyperparams over simple_reference's entry.
+ON_REFERENCE = ["--env", "mpe2.simple_reference_v3", "--hyperparams"]
 
 TUNE_CASES = {
     "n-trials zero": (["--n-trials", "0"], "--n-trials", "0 is out of range; expected an integer >= 1"),
@@ -114,6 +160,7 @@ TUNE_CASES = {
         "--hyperparams",
         "policy='CnnPolicy'",
     ),
+    **ENV_WRAPPER_CASES,
     "ray not an address": (["--ray", "head"], "--ray", "'head' is not a Ray address; expected HOST:PORT"),
     "sample-burn-in without sequences": (["--sample-burn-in"], "--sample-burn-in", "add --sample-sequence"),
 }
@@ -133,6 +180,22 @@ TRAIN_CASES = {
     "n-timesteps zero": (["--n-timesteps", "0"], "--n-timesteps", "0 is out of range"),
     "env single agent": (["--env", "CartPole-v1"], "--env", "Not a multi-agent env"),
     "hyperparams zoo's key": (["--hyperparams", "verbose:2"], "--hyperparams", "set by the zoo's --verbose"),
+    **ENV_WRAPPER_CASES,
+    "env_wrapper with a bad kwarg value": (
+        [*ON_REFERENCE, f"env_wrapper:{{'{TEAM_REWARD}': {{'aggregate': 'max'}}}}"],
+        "--hyperparams",
+        f"env_wrapper={{'{TEAM_REWARD}': {{'aggregate': 'max'}}}}: aggregate must be one of ('mean', 'sum')",
+    ),
+    "env_wrapper with an unknown kwarg": (
+        [*ON_REFERENCE, f"env_wrapper:{{'{TEAM_REWARD}': {{'mode': 1}}}}"],
+        "--hyperparams",
+        "TypeError: TeamReward.__init__() got an unexpected keyword argument 'mode'",
+    ),
+    "env_wrapper that does not fit the env": (  # a Gymnasium wrapper around a PettingZoo env
+        [*ON_REFERENCE, f"env_wrapper:{{'{CLIP}': {{'min_reward': -1}}}}"],
+        "--hyperparams",
+        f"env_wrapper={{'{CLIP}': {{'min_reward': -1}}}}: TypeError: Expected env to be a `gymnasium.Env`",
+    ),
 }
 
 
@@ -161,8 +224,17 @@ def test_train_refuses(argv: list[str], option: str, message: str, capsys: pytes
         ("x: [unclosed\n", "cannot be read as YAML"),
         ("other-env:\n  tau: 0.1\n", "no entry for 'sb3_rmaddpg/SimultaneousArrival-v0' and no 'default'"),
         ("default:\n  tua: 0.1\n", "entry 'default': unknown key 'tua' (did you mean 'tau'?)"),
+        (
+            f"default:\n  env_wrapper: [{TEAM_REWARD}, {TEAM_REWARD}x]\n",
+            f"entry 'default': env_wrapper='{TEAM_REWARD}x' cannot be imported (did you mean '{TEAM_REWARD}'",
+        ),
+        (
+            f"default:\n  env_wrapper:\n    - {TEAM_REWARD}:\n        aggregate: sum\n",
+            f"entry 'default': env_wrapper={{'{TEAM_REWARD}': {{'aggregate': 'sum'}}}}: "
+            "sb3_rmaddpg/SimultaneousArrival-v0 is made as one batched VecEnv",
+        ),
     ],
-    ids=["not a mapping", "not yaml", "no entry", "bad key"],
+    ids=["not a mapping", "not yaml", "no entry", "bad key", "bad env_wrapper", "env_wrapper on arrival"],
 )
 def test_a_bad_conf_file_is_refused(
     content: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture
@@ -246,3 +318,42 @@ def test_enjoy_names_the_runs_there_when_the_exp_id_is_not_one(tmp_path: Path, c
     (tmp_path / "rmaddpg" / "sb3_rmaddpg-SimultaneousArrival-v0_1").mkdir(parents=True)
     message = "runs of sb3_rmaddpg/SimultaneousArrival-v0 there: ['sb3_rmaddpg-SimultaneousArrival-v0_1']"
     assert_refused(enjoy.parse_args, ["-f", str(tmp_path), "--exp-id", "3"], "--exp-id", message, capsys)
+
+
+def test_an_installed_entrys_env_wrapper_on_the_batched_arrival_task_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """The installed file's entry is named without an option (no --conf-file to blame), by train and by
+    compare_defaults, which trains the arrival task's entry only; and no ZooEnv of it can be made."""
+    entry = f"  n_timesteps: 800\n  n_envs: 2\n  env_wrapper: {TEAM_REWARD}\n"
+    (tmp_path / "rmaddpg.yml").write_text(f"sb3_rmaddpg/SimultaneousArrival-v0:\n{entry}")
+    monkeypatch.setattr(utils, "HYPERPARAMS_DIR", tmp_path)
+    message = (
+        f"error: entry 'sb3_rmaddpg/SimultaneousArrival-v0': env_wrapper='{TEAM_REWARD}': "
+        "sb3_rmaddpg/SimultaneousArrival-v0 is made as one batched VecEnv"
+    )
+    for main in (train.parse_args, compare_defaults.main):
+        with pytest.raises(SystemExit) as raised:
+            main(["--output", str(tmp_path / "out.json")] if main is compare_defaults.main else [])
+        assert raised.value.code == 2
+        assert message in capsys.readouterr().err
+    wrappers = utils.env_wrappers(TEAM_REWARD, "test")
+    with pytest.raises(ValueError, match="takes no env_wrapper"):
+        ZooEnv("sb3_rmaddpg/SimultaneousArrival-v0", "sb3_rmaddpg/SimultaneousArrival-v0", wrappers)
+
+
+def test_enjoy_names_a_runs_bad_env_wrapper(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A run's config.yml whose env_wrapper no longer imports (a module renamed since): the error names the
+    file, the key and the value."""
+    run = tmp_path / "rmaddpg" / "mpe2.simple_reference_v3_1"
+    run.mkdir(parents=True)
+    (run / "mpe2.simple_reference_v3.zip").write_bytes(b"")
+    (run / "config.yml").write_text(f"env_wrapper: {TEAM_REWARD}s\n")
+    with pytest.raises(SystemExit) as raised:
+        enjoy.parse_args(["--env", "mpe2.simple_reference_v3", "-f", str(tmp_path)])
+    assert raised.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"error: {run}/config.yml: env_wrapper='{TEAM_REWARD}s' cannot be imported (did you mean" in error
+    (run / "config.yml").write_text(f"env_wrapper: {TEAM_REWARD}\n")
+    args = enjoy.parse_args(["--env", "mpe2.simple_reference_v3", "-f", str(tmp_path)])
+    assert args.env == resolve_env("mpe2.simple_reference_v3").with_wrappers(TEAM_REWARD, "test")

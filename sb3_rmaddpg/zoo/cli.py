@@ -6,7 +6,7 @@ import ast
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import torch as th
 import yaml
@@ -14,6 +14,7 @@ import yaml
 from sb3_rmaddpg.envs import ENV_ID
 from sb3_rmaddpg.zoo.utils import (
     ALGOS,
+    EnvWrapperError,
     check_env,
     check_hyperparams,
     read_hyperparams,
@@ -225,28 +226,41 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
 
 def finish_run_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Check what only the env and the file can say, and add to ``args``: ``env`` becomes a
-    :class:`~sb3_rmaddpg.zoo.utils.ZooEnv`, ``base`` the file's entry with ``--hyperparams`` over it,
-    ``entry`` the entry's key and ``metrics`` the env's numeric info keys.
+    :class:`~sb3_rmaddpg.zoo.utils.ZooEnv` (inside the wrappers of ``env_wrapper``, which stays in
+    ``base`` as the run's record), ``base`` the file's entry with ``--hyperparams`` over it, ``entry`` the
+    entry's key and ``metrics`` the env's numeric info keys.
 
     :raises SystemExit: through ``parser.error``, naming the option at fault
     """
+
+    def refuse(error: ValueError, source: str) -> NoReturn:
+        """A bad value of ``--hyperparams`` (an argument), or of the entry: ``--conf-file``'s, or the
+        installed file's (no argument to name)."""
+        if source == "--hyperparams":
+            parser.error(f"argument {error}")  # messages that start with the option at fault
+        parser.error(f"argument --conf-file: {error}" if args.conf_file else str(error))
+
     try:
         args.env = resolve_env(args.env)
     except ValueError as error:
         parser.error(f"argument --env: {error}")
     try:
         check_hyperparams(args.algo, args.hyperparams, "--hyperparams")
-    except ValueError as error:  # messages that start with the option at fault
-        parser.error(f"argument {error}")
+    except ValueError as error:
+        refuse(error, "--hyperparams")
     try:
         base, args.entry = read_hyperparams(args.algo, args.env.name, args.conf_file)
         check_hyperparams(args.algo, base, f"entry {args.entry!r}")
     except ValueError as error:
-        parser.error(f"argument --conf-file: {error}" if args.conf_file else str(error))
+        refuse(error, "entry")
     args.base = {**base, **args.hyperparams}
     # the entry's env_kwargs (or --hyperparams env_kwargs:{...}) under --env-kwargs, as in rl-zoo
     args.env_kwargs = {**args.base.pop("env_kwargs", {}), **args.env_kwargs}
+    wrapper_source = "--hyperparams" if "env_wrapper" in args.hyperparams else f"entry {args.entry!r}"
     try:
-        args.metrics = check_env(args.env, args.env_kwargs)
+        args.env = args.env.with_wrappers(args.base.get("env_wrapper"), wrapper_source)
+        args.metrics = check_env(args.env, args.env_kwargs, wrapper_source)
+    except EnvWrapperError as error:
+        refuse(error, wrapper_source)
     except ValueError as error:
         parser.error(f"argument {error}")

@@ -104,8 +104,8 @@ def run(
 ) -> list[dict[str, float]]:
     """Train one arm with one seed; its evaluations."""
     n_envs = hyperparams["n_envs"]
-    env = ARRIVAL.make(n_envs, seed, args.env_kwargs)
-    eval_env = ARRIVAL.make(args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
+    env = args.env.make(n_envs, seed, args.env_kwargs)
+    eval_env = args.env.make(args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
     history = EvalHistory()
     callback = MetricEvalCallback(
         eval_env,
@@ -125,7 +125,7 @@ def run(
 def fixed_policy_metrics(args: argparse.Namespace, greedy: bool) -> dict[str, float]:
     """Per-step ``team_dist``/``team_diff`` of standing still or of stepping towards the goal (and stopping
     there), on the evaluation episodes."""
-    env = ARRIVAL.make(args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
+    env = args.env.make(args.eval_episodes, EVAL_SEED_OFFSET, args.env_kwargs)
     team = StraightToGoal(stop_at_goal=True) if greedy else StandStill()
     metrics = evaluate_metrics(team, env, n_eval_episodes=args.eval_episodes)
     env.close()
@@ -188,7 +188,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
     set_num_threads(args.num_threads)
 
-    tuned, _ = read_hyperparams("rmaddpg", ENV_ID)
+    tuned, entry = read_hyperparams("rmaddpg", ENV_ID)
+    try:  # the batched arrival env takes none: refused here rather than left out of every arm
+        args.env = ARRIVAL.with_wrappers(tuned.get("env_wrapper"), f"entry {entry!r}")
+    except ValueError as error:
+        parser.error(str(error))
     n_timesteps = args.n_timesteps or tuned["n_timesteps"]
     configs = {arm: config for arm, config in arms(tuned).items() if arm in args.arms}
     runs: dict[str, list[list[dict[str, float]]]] = {arm: [] for arm in configs}

@@ -7,9 +7,10 @@
 It loads the model of a run of :mod:`sb3_rmaddpg.zoo.train` (``<folder>/<algo>/<env>_<exp-id>/<env>.zip``;
 ``--exp-id 0``, the default, is the latest run; ``--load-best`` its ``best_model.zip``; ``--model`` any zip),
 plays ``-n`` episodes greedily (``--stochastic`` samples) on the env the run trained on (its ``args.yml``'s
-env kwargs, ``--env-kwargs`` over them), and prints each episode's return and length, each agent's own
-return where the env reports one, and the mean. ``--gif`` saves the episodes' frames (the env must render
-``rgb_array``; needs imageio, in the ``extra`` extra).
+env kwargs, ``--env-kwargs`` over them, inside the wrappers of its ``config.yml``'s ``env_wrapper``), and
+prints each episode's return and length, each agent's own return where the env reports one, and the mean.
+``--gif`` saves the episodes' frames (the env must render ``rgb_array``; needs imageio, in the ``extra``
+extra).
 """
 
 import argparse
@@ -60,11 +61,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     except ValueError as error:
         parser.error(f"argument --env: {error}")
     args.model, run_dir = find_model(parser, args)
-    recorded = {}
-    if run_dir is not None and (run_dir / "args.yml").is_file():
-        recorded = yaml.safe_load((run_dir / "args.yml").read_text()).get("env_kwargs") or {}
-    args.env_kwargs = {**recorded, **args.env_kwargs}
+    args.env_kwargs = {**(recorded(run_dir, "args.yml", "env_kwargs") or {}), **args.env_kwargs}
+    try:  # the run's env as it trained: inside the wrappers its hyperparameters name
+        args.env = args.env.with_wrappers(
+            recorded(run_dir, "config.yml", "env_wrapper"), f"{run_dir}/config.yml"
+        )
+    except ValueError as error:
+        parser.error(str(error))
     return args
+
+
+def recorded(run_dir: Path | None, name: str, key: str) -> Any:
+    """What the run's file ``name`` (train's ``args.yml``: its arguments, ``config.yml``: its
+    hyperparameters) recorded under ``key``, or None (``--model``, or a run without it)."""
+    path = None if run_dir is None else run_dir / name
+    if path is None or not path.is_file():
+        return None
+    return (yaml.safe_load(path.read_text()) or {}).get(key)
 
 
 def find_model(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[Path, Path | None]:
@@ -133,7 +146,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     """:return: the episodes played (:func:`play`)"""
     args = parse_args(argv)
     model = ALGOS[args.algo].load(args.model)
-    print(f"{args.model}: {args.n_episodes} episode(s) of {args.env} with env_kwargs {args.env_kwargs}")
+    wrapped = f" inside env_wrapper {args.env.env_wrapper}" if args.env.wrappers else ""
+    print(
+        f"{args.model}: {args.n_episodes} episode(s) of {args.env} with env_kwargs {args.env_kwargs}{wrapped}"
+    )
     episodes = play(model, args)
     for k, episode in enumerate(episodes):
         own = episode.get("agent_returns")

@@ -12,7 +12,8 @@ trial) over them instead, and
 ``--hyperparams`` and ``--n-timesteps`` come last. A trial's run takes its study's env kwargs too (under
 ``--env-kwargs``, over the entry's): its values were tuned on that env. Each run gets a folder
 ``<log-folder>/<algo>/<env>_<k>/`` (k counts up) with the model ``<env>.zip``, ``config.yml`` (the
-hyperparameters used), ``args.yml`` (this command's arguments), the best model and evaluations of the
+hyperparameters used, the entry's ``env_wrapper`` among them: the wrappers of the training and evaluation
+envs, or a trial's), ``args.yml`` (this command's arguments), the best model and evaluations of the
 periodic evaluation (``best_model.zip``, ``evaluations.npz``) and the TensorBoard logs, where
 ``eval/team_dist`` and the other env metrics appear next to SB3's own.
 """
@@ -163,6 +164,16 @@ def main(argv: list[str] | None = None) -> Path:
     hyperparams.update(args.hyperparams)
     if args.n_timesteps is not None:
         hyperparams["n_timesteps"] = args.n_timesteps
+    if hyperparams.get("env_wrapper") != args.base.get("env_wrapper"):
+        # the trial's wrappers (its values were tuned inside them), where they are not the entry's
+        source = f"the trial (--trial-id {args.trial_id}) of study {args.study_name!r}"
+        try:
+            args.env = args.env.with_wrappers(hyperparams.get("env_wrapper"), source)
+        except ValueError as error:
+            raise SystemExit(str(error)) from None
+        print(
+            f"Env wrapper of {source}: {args.env.env_wrapper} (the entry's: {args.base.get('env_wrapper')})"
+        )
 
     name = env_name(args.env.name)
     algo_dir = args.log_folder / args.algo

@@ -1,18 +1,36 @@
 """What ``tune``, ``train`` and ``compare_defaults`` share: algorithms by name, the hyperparameter files,
-envs named on the command line, and Optuna storages with their orphaned trials and retries."""
+envs named on the command line, and Optuna storages with their orphaned trials and retries.
+
+**Entries.** A hyperparameter file maps an env (or ``default``) to an entry: the algorithm's constructor
+arguments, and the run keys (:data:`RUN_KEYS`) that shape the run instead, as in rl-baselines3-zoo's files:
+``n_timesteps``, ``n_envs``, ``env_kwargs`` (a mapping, ``--env-kwargs`` laid over it) and ``env_wrapper``.
+``env_wrapper`` names what wraps every copy of the env, the training and the evaluation envs alike, in
+order, before the package's adapter sees it (:func:`env_wrappers`): ``module.Wrapper`` (or
+``module:Wrapper``), a one-key mapping ``{module.Wrapper: {kwarg: value}}``, or a list of these::
+
+    mpe2.simple_reference_v3:
+      env_wrapper:
+        - sb3_rmaddpg.envs.rewards.TeamReward:
+            aggregate: sum
+
+It is kept in the run's hyperparameters (a run's ``config.yml``, a trial's ``hyperparams``, a study's
+settings), so that ``enjoy`` and a trial's rerun wrap the env as the run did. The arrival task's batched
+VecEnv takes no wrapper (:class:`ZooEnv`).
+"""
 
 import difflib
 import functools
 import importlib
 import inspect
 import os
+import pkgutil
 import socket
 import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,10 +58,12 @@ ALGOS: dict[str, type[RecurrentMATD3]] = {
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: Entry of a hyperparameter file for envs without their own.
 DEFAULT_ENTRY = "default"
-#: Entries of a hyperparameter file that shape the run, not the algorithm's constructor: counts, and the
-#: env's keyword arguments (``--env-kwargs`` laid over them), as in rl-zoo's files.
+#: Entries of a hyperparameter file that shape the run, not the algorithm's constructor: counts, the
+#: env's keyword arguments (``--env-kwargs`` laid over them) and its wrappers, as in rl-zoo's files.
 COUNT_KEYS = frozenset({"n_timesteps", "n_envs"})
-RUN_KEYS = COUNT_KEYS | {"env_kwargs"}
+RUN_KEYS = COUNT_KEYS | {"env_kwargs", "env_wrapper"}
+#: What ``env_wrapper`` takes, for its error messages.
+ENV_WRAPPER_FORMS = "'module.Wrapper', {'module.Wrapper': {kwarg: value}} or a list of these"
 #: Constructor arguments the zoo sets itself, from its own options.
 ZOO_SET_KEYS = {
     "env": "--env",
@@ -70,27 +90,159 @@ MAX_RETRY = 2
 ORPHAN_GRACE_SECONDS = 60
 
 
+class EnvWrapperError(ValueError):
+    """An ``env_wrapper`` that cannot be applied: the fault of the entry (or ``--hyperparams``) that holds
+    it, not of the env, so that the commands name that source."""
+
+
+@dataclass(frozen=True)
+class EnvWrapper:
+    """One wrapper of an entry's ``env_wrapper``: its path as written, what it resolved to, and the
+    keyword arguments it is called with after the env."""
+
+    path: str
+    wrapper: Callable[..., Any]
+    kwargs: dict[str, Any] = field(default_factory=dict, hash=False)
+
+    @property
+    def spec(self) -> str | dict[str, dict[str, Any]]:
+        """The wrapper as an entry writes it."""
+        return {self.path: self.kwargs} if self.kwargs else self.path
+
+
 @dataclass(frozen=True)
 class ZooEnv:
-    """An env as ``--env`` names it: the text (the study's record and the folder names) and what
-    makes one copy, a Gymnasium id or a PettingZoo ``ParallelEnv`` factory."""
+    """An env as ``--env`` names it: the text (the study's record and the folder names), what
+    makes one copy, a Gymnasium id or a PettingZoo ``ParallelEnv`` factory, and the wrappers of the
+    entry's ``env_wrapper`` around each copy.
+
+    :raises ValueError: for wrappers on the arrival task's batched VecEnv, which has no copies to wrap
+    """
 
     name: str
     factory: str | Callable[..., Any]
+    wrappers: tuple[EnvWrapper, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.wrappers and self.factory == ENV_ID:
+            raise ValueError(
+                f"env_wrapper={self.env_wrapper!r}: {ENV_ID} is made as one batched VecEnv (every copy in "
+                "one NumPy call per step), which takes no env_wrapper; leave env_wrapper out for this env"
+            )
 
     def __str__(self) -> str:
         return self.name
+
+    @property
+    def env_wrapper(self) -> Any:
+        """The wrappers as an entry's ``env_wrapper`` writes them (None without any), for messages."""
+        specs = [wrapper.spec for wrapper in self.wrappers]
+        return None if not specs else specs[0] if len(specs) == 1 else specs
+
+    def with_wrappers(self, env_wrapper: Any, source: str) -> "ZooEnv":
+        """This env with the wrappers of an entry's ``env_wrapper`` value (:func:`env_wrappers`) instead
+        of any it had: the one place an entry's wrappers meet the env, for every command.
+
+        :param source: where the value comes from, for the message (``--hyperparams``, a file's entry)
+        :raises EnvWrapperError: naming ``source``, the key and the bad value
+        """
+        wrappers = env_wrappers(env_wrapper, source)
+        try:
+            return replace(self, wrappers=wrappers)
+        except ValueError as error:
+            raise EnvWrapperError(f"{source}: {error}") from None
 
     def make(self, n_envs: int, seed: int | None, env_kwargs: dict[str, Any]) -> VecEnv:
         """A monitored VecEnv of ``n_envs`` copies.
 
         The arrival task gets its batched VecEnv (all copies in one NumPy call per step, several times
         faster than a ``DummyVecEnv``); other envs go through the package's boundary and SB3's
-        ``make_vec_env``. Both are monitored, so ``evaluate_policy`` reads episode rewards from the monitor.
+        ``make_vec_env``, each copy wrapped first (:func:`wrapped_env`). Both are monitored, so
+        ``evaluate_policy`` reads episode rewards from the monitor.
         """
         if self.factory == ENV_ID:
             return make_multiagent_vec_env(make_arrival_vec_env(n_envs, seed=seed, **env_kwargs))
-        return make_multiagent_vec_env(self.factory, n_envs, seed, env_kwargs=env_kwargs)
+        factory = (
+            functools.partial(wrapped_env, self.factory, self.wrappers) if self.wrappers else self.factory
+        )
+        return make_multiagent_vec_env(factory, n_envs, seed, env_kwargs=env_kwargs)
+
+
+def wrapped_env(factory: str | Callable[..., Any], wrappers: Sequence[EnvWrapper], **env_kwargs: Any) -> Any:
+    """One copy of the env, made by ``factory`` (a Gymnasium id or a callable) with ``env_kwargs``, inside
+    ``wrappers``, the first innermost; the package's adapter takes it from there. A module-level function,
+    so that the factory pickles (a ``SubprocVecEnv``, Ray workers)."""
+    env = gym.make(factory, **env_kwargs) if isinstance(factory, str) else factory(**env_kwargs)
+    for wrapper in wrappers:
+        env = wrapper.wrapper(env, **wrapper.kwargs)
+    return env
+
+
+def env_wrappers(env_wrapper: Any, source: str) -> tuple[EnvWrapper, ...]:
+    """The wrappers an entry's ``env_wrapper`` names, in the order they are applied, each imported with
+    :func:`_import_attribute` (as ``--env`` is): ``module.Wrapper`` or ``module:Wrapper``, a one-key
+    mapping ``{module.Wrapper: {kwarg: value}}`` (an empty value: no kwargs), or a list of these, as in
+    rl-baselines3-zoo; None or ``[]`` for none. Resolved when the entry is read, so that a wrong path
+    fails before any env, trial or run folder exists.
+
+    :param source: where the value comes from, for the message (``--hyperparams``, a file's entry)
+    :raises EnvWrapperError: naming ``source``, the key and the bad value: a malformed one, a path that
+        does not import (with the closest that does), or one that is not callable
+    """
+    items = env_wrapper if isinstance(env_wrapper, list) else [] if env_wrapper is None else [env_wrapper]
+    wrappers = []
+    for item in items:
+        path, kwargs = (item, {}) if isinstance(item, str) else _wrapper_with_kwargs(item, source)
+        if "." not in path and ":" not in path:
+            raise EnvWrapperError(
+                f"{source}: env_wrapper={path!r} is not an import path; expected {ENV_WRAPPER_FORMS}"
+            )
+        found = _import_attribute(path)
+        if found is None:
+            close = _close_paths(path)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise EnvWrapperError(
+                f"{source}: env_wrapper={path!r} cannot be imported{hint}; expected module.Wrapper or "
+                "module:Wrapper, a wrapper class (or function) that takes the env"
+            )
+        if inspect.ismodule(found) or not callable(found):
+            kind = "a module" if inspect.ismodule(found) else f"a {type(found).__name__}"
+            raise EnvWrapperError(
+                f"{source}: env_wrapper={path!r} is {kind}, not callable; expected a wrapper class (or "
+                "function) that takes the env, e.g. sb3_rmaddpg.envs.rewards.TeamReward"
+            )
+        wrappers.append(EnvWrapper(path, found, kwargs))
+    return tuple(wrappers)
+
+
+def _wrapper_with_kwargs(item: Any, source: str) -> tuple[str, dict[str, Any]]:
+    """``{path: kwargs}``'s path and kwargs, for :func:`env_wrappers`."""
+    if not isinstance(item, dict) or len(item) != 1 or not isinstance(next(iter(item)), str):
+        raise EnvWrapperError(f"{source}: env_wrapper={item!r}; expected {ENV_WRAPPER_FORMS}")
+    ((path, kwargs),) = item.items()
+    kwargs = {} if kwargs is None else kwargs
+    if not isinstance(kwargs, dict) or not all(isinstance(key, str) for key in kwargs):
+        raise EnvWrapperError(
+            f"{source}: env_wrapper={item!r}: the kwargs of {path!r} are {kwargs!r}; expected a mapping "
+            "of keyword -> value"
+        )
+    return path, kwargs
+
+
+def _close_paths(path: str) -> list[str]:
+    """The import path closest to ``path`` (a wrong one) among the public names and submodules of the
+    longest module it starts with that imports, for a "did you mean"."""
+    parts = path.replace(":", ".").split(".")
+    for end in range(len(parts) - 1, 0, -1):
+        module_path = ".".join(parts[:end])
+        try:
+            module = importlib.import_module(module_path)
+        except (ImportError, ValueError):
+            continue
+        names = {name for name in dir(module) if not name.startswith("_")}
+        names |= {info.name for info in pkgutil.iter_modules(getattr(module, "__path__", []))}
+        return difflib.get_close_matches(path, [f"{module_path}.{name}" for name in sorted(names)], n=1)
+    return []
 
 
 def env_name(env: str) -> str:
@@ -149,32 +301,48 @@ def info_metric_keys(env: VecEnv) -> list[str]:
     return sorted(metric_keys(info))
 
 
-def check_env(env: ZooEnv, env_kwargs: dict[str, Any]) -> list[str]:
-    """Make one copy and take one step, so a single-agent env or a wrong env kwarg fails before any
-    trial or study exists.
+def check_env(env: ZooEnv, env_kwargs: dict[str, Any], wrapper_source: str = "hyperparameters") -> list[str]:
+    """Make one copy and take one step, so a single-agent env, a wrong env kwarg or a wrapper that does
+    not fit the env fails before any trial or study exists.
 
+    :param wrapper_source: where the env's ``env_wrapper`` comes from, for the message
     :return: the env's metrics (:func:`info_metric_keys`)
-    :raises ValueError: naming ``--env`` or ``--env-kwargs``, whichever is at fault
+    :raises ValueError: naming ``--env`` or ``--env-kwargs``, whichever is at fault, or
+        :class:`EnvWrapperError` naming ``wrapper_source`` and ``env_wrapper`` when only the wrappers fail
     """
     try:
         probe = env.make(1, 0, env_kwargs)
     except Exception as error:
-        option, cause = "--env", error
-        if env_kwargs:
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    env.make(1, 0, {}).close()
-                option = "--env-kwargs"  # the env works without them
-            except Exception as plain_error:
-                cause = plain_error  # the env itself fails (a single-agent env, say): that comes first
-        given = env_kwargs if option == "--env-kwargs" else env.name
-        kind = "" if isinstance(cause, ValueError) else f"{type(cause).__name__}: "
-        raise ValueError(f"{option}: {given!r}: {kind}{cause}") from error
+        raise _env_fault(env, env_kwargs, error, wrapper_source) from error
     try:
         return info_metric_keys(probe)
     finally:
         probe.close()
+
+
+def _env_fault(env: ZooEnv, env_kwargs: dict[str, Any], error: Exception, wrapper_source: str) -> ValueError:
+    """What :func:`check_env` raises: the first of the env itself, its kwargs and its wrappers that fails
+    on its own is at fault (a single-agent env comes before the kwargs it does not take)."""
+    bare = replace(env, wrappers=())
+    steps: list[tuple[str, ZooEnv, dict[str, Any], type[ValueError]]] = [
+        (f"--env: {env.name!r}", bare, {}, ValueError)
+    ]
+    if env_kwargs:
+        steps.append((f"--env-kwargs: {env_kwargs!r}", bare, env_kwargs, ValueError))
+    if env.wrappers:
+        steps.append((f"{wrapper_source}: env_wrapper={env.env_wrapper!r}", env, env_kwargs, EnvWrapperError))
+    label, _, _, error_type = steps[-1]  # the whole env, which failed with ``error``
+    cause = error
+    for step_label, candidate, kwargs, step_type in steps[:-1]:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                candidate.make(1, 0, kwargs).close()
+        except Exception as step_error:
+            label, cause, error_type = step_label, step_error, step_type
+            break
+    kind = "" if isinstance(cause, ValueError) else f"{type(cause).__name__}: "
+    return error_type(f"{label}: {kind}{cause}")
 
 
 def check_env_state(env: ZooEnv, env_kwargs: dict[str, Any]) -> None:
@@ -231,6 +399,7 @@ def check_hyperparams(algo: str, hyperparams: dict[str, Any], source: str) -> No
     env_kwargs = hyperparams.get("env_kwargs", {})
     if not isinstance(env_kwargs, dict) or not all(isinstance(key, str) for key in env_kwargs):
         raise ValueError(f"{source}: env_kwargs={env_kwargs!r}; expected a mapping of keyword -> value")
+    env_wrappers(hyperparams.get("env_wrapper"), source)
     policies = sorted(ALGOS[algo].policy_aliases)
     if isinstance(hyperparams.get("policy"), str) and hyperparams["policy"] not in policies:
         raise ValueError(f"{source}: policy={hyperparams['policy']!r}; {algo} takes {policies}")
