@@ -32,6 +32,7 @@ from sb3_rmaddpg.zoo.cli import StoreDict
 from sb3_rmaddpg.zoo.study import StudyFull, check_room
 from sb3_rmaddpg.zoo.utils import (
     ALGOS,
+    RUN_KEYS,
     ZooEnv,
     fail_orphaned_trials,
     journal_heartbeat,
@@ -564,28 +565,40 @@ def test_the_mpe2_entries_load_and_run_a_few_steps(tmp_path: Path) -> None:
             hyperparams, entry = read_hyperparams(algo, env_id)
             if entry != env_id:
                 continue
-            env = resolve_env(env_id).make(2, 0, {})
-            settings = {k: v for k, v in hyperparams.items() if k not in ("n_timesteps", "n_envs")}
+            env = resolve_env(env_id).with_wrappers(hyperparams.get("env_wrapper"), entry).make(2, 0, {})
+            settings = {k: v for k, v in hyperparams.items() if k not in RUN_KEYS}
             model = ALGOS[algo](env=env, **{**settings, "learning_starts": 50, "batch_size": 2, "seed": 0})
             model.learn(400)
             assert model.num_timesteps >= 400 and model._n_updates > 0
             found.append((algo, env_id))
     assert {
         ("rmaddpg", "mpe2.simple_speaker_listener_v4"),
+        ("rmaddpg", "mpe2.simple_spread_v4"),
+        ("rmaddpg", "mpe2.simple_reference_v3"),
         ("rmatd3", "mpe2.simple_speaker_listener_v4"),
     } <= set(found)
 
 
-def test_the_zoos_speaker_listener_entry_is_the_field_studys_setting() -> None:
-    """``python -m zoo.train --algo rmaddpg --env mpe2.simple_speaker_listener_v4`` trains what the field
-    study measured: its learner, envs and settings, for no more than the study's steps."""
+@pytest.mark.parametrize(
+    ("env_id", "learner"),
+    [
+        ("mpe2.simple_speaker_listener_v4", "rmaddpg"),
+        ("mpe2.simple_spread_v4", "rmaddpg"),
+        ("mpe2.simple_reference_v3", "rmaddpg-team"),
+    ],
+)
+def test_the_zoos_mpe2_entries_are_the_field_studys_settings(env_id: str, learner: str) -> None:
+    """``python -m zoo.train --algo rmaddpg --env ENV`` trains what the field study measured: its learner
+    (on the team's reward where the study's learner is), envs and settings, for no more than its steps."""
     from benchmarks.studies import field
 
-    hyperparams, entry = read_hyperparams("rmaddpg", "mpe2.simple_speaker_listener_v4")
-    assert entry == "mpe2.simple_speaker_listener_v4"
-    _, _, algorithm, policy, policy_kwargs = field.LEARNERS["rmaddpg"]
+    hyperparams, entry = read_hyperparams("rmaddpg", env_id)
+    assert entry == env_id
+    _, _, algorithm, policy, policy_kwargs = field.LEARNERS[learner]
     assert ALGOS["rmaddpg"] is algorithm and hyperparams.pop("policy") == policy and not policy_kwargs
     assert hyperparams.pop("n_envs") == field.N_ENVS and hyperparams.pop("n_timesteps") <= field.STEPS
+    wrapper = hyperparams.pop("env_wrapper", None)
+    assert (wrapper == "sb3_rmaddpg.envs.rewards.TeamReward") == (learner in field.TEAM_REWARD)
     assert hyperparams == field.FIELD_KWARGS
 
 

@@ -40,6 +40,36 @@ mpe2.simple_speaker_listener_v4:
   tau: 1.0
   target_update_interval: 50
 
+# mpe2's spread as shipped (3 agents, 25 steps, discrete): speaker-listener's settings above. The field study at
+# 2,000,000 steps (benchmarks/results/field/results.md): every seed above the scripted team whose agents
+# each head for their nearest landmark.
+mpe2.simple_spread_v4:
+  n_timesteps: 2000000
+  policy: LstmPolicy
+  n_envs: 16
+  batch_size: 32
+  learning_starts: 3200
+  gradient_steps: 16
+  learning_rate: 0.001
+  tau: 1.0
+  target_update_interval: 50
+
+# mpe2's reference as shipped: the same settings, every agent trained on the team's reward (the mean of the
+# agents' rewards, EPyMARL's common reward up to scale). On its own reward (mpe2's local_ratio 0.5) an agent's
+# own moves weigh a quarter of it, and R-MADDPG ended below the team that ignores the channel; on the team's
+# reward its words come to name the goals (benchmarks/results/field/results.md, learner rmaddpg-team).
+mpe2.simple_reference_v3:
+  n_timesteps: 2000000
+  policy: LstmPolicy
+  n_envs: 16
+  env_wrapper: sb3_rmaddpg.envs.rewards.TeamReward
+  batch_size: 32
+  learning_starts: 3200
+  gradient_steps: 16
+  learning_rate: 0.001
+  tau: 1.0
+  target_update_interval: 50
+
 # Any other env (a Gymnasium id, a PettingZoo module such as mpe2.simple_spread_v4, module:callable):
 # not tuned, a starting point for a study. RecurrentMADDPG's own defaults are the paper's (Section 5.1:
 # learning rate 0.01, tau 0.01, batches of 256 whole episodes, 25600 steps before learning, an update
