@@ -54,7 +54,7 @@ def test_an_unknown_aggregate_is_refused_by_name() -> None:
 def test_the_field_studys_team_learner_trains_every_agent_on_the_team_reward() -> None:
     from benchmarks.studies import field
 
-    for learner, shared in (("rmaddpg", False), ("rmaddpg-team", True)):
+    for learner, shared in (("rmaddpg", False), ("rmaddpg-team", True), ("rmaddpg-team-nstep3", True)):
         env = field.make_model(learner, "simple_reference", 0).env
         env.reset()
         _, rewards, _, infos = env.step([env.action_space.sample() for _ in range(env.num_envs)])

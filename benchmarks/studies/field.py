@@ -40,7 +40,7 @@ from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_until, save_curves
 from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, over_seeds
 from benchmarks.harness.runner import Run, save_run, write_json
-from benchmarks.studies.comm_levers import BASE_KWARGS, LEVERS, comm_point, mutual_information
+from benchmarks.studies.comm_levers import AS_MADDPG, BASE_KWARGS, LEVERS, comm_point, mutual_information
 from benchmarks.studies.mpe import (
     TASKS,
     make_env,
@@ -71,11 +71,22 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     "rmaddpg-gru": ("R-MADDPG, GRU cells", "tab:cyan", RecurrentMADDPG, "LstmPolicy", {"rnn_type": "gru"}),
     "rmatd3": ("RecurrentMATD3", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
     "rmaddpg-team": ("R-MADDPG, team reward", "tab:purple", RecurrentMADDPG, "LstmPolicy", {}),
+    # RecurrentMATD3 reduced to R-MADDPG, for its 3-step targets
+    "rmaddpg-team-nstep3": (
+        "R-MADDPG, team reward, 3-step targets",
+        "tab:brown",
+        RecurrentMATD3,
+        "LstmPolicy",
+        {"n_critics": 1},
+    ),
 }
+#: Learners' keyword arguments over :data:`FIELD_KWARGS`: 3-step targets, since a word acts one step after
+#: it is said (the levers pilot's soonest midpoint on speaker-listener).
+LEARNER_KWARGS: dict[str, dict[str, Any]] = {"rmaddpg-team-nstep3": {"n_steps": 3, **AS_MADDPG}}
 #: Learners whose agents are all trained on the team's reward (:class:`~sb3_rmaddpg.envs.rewards.TeamReward`:
 #: the mean over the agents' rewards, EPyMARL's common reward up to scale) instead of each on its own. They
 #: are scored on the task as shipped, whose team return is the same.
-TEAM_REWARD = ("rmaddpg-team",)
+TEAM_REWARD = ("rmaddpg-team", "rmaddpg-team-nstep3")
 #: learner -> (label, colour) of the field's learners that the report shows beside ours: run by their own
 #: code (the module named in the docstring), whose ``result.json`` has this study's shape.
 PEERS: dict[str, tuple[str, str]] = {
@@ -90,13 +101,18 @@ def team_reward_task(task: str, **kwargs: Any) -> TeamReward:
     return TeamReward(TASKS[task](**kwargs))
 
 
+def learner_kwargs(learner: str) -> dict[str, Any]:
+    """The algorithm's keyword arguments of ``learner`` beside its policy's."""
+    return {**FIELD_KWARGS, **LEARNER_KWARGS.get(learner, {})}
+
+
 def make_model(learner: str, task: str, seed: int) -> RecurrentMATD3:
     _, _, algorithm, policy, policy_kwargs = LEARNERS[learner]
     if learner in TEAM_REWARD:
         env = make_multiagent_vec_env(partial(team_reward_task, task), n_envs=N_ENVS, seed=seed)
     else:
         env = make_env(task, N_ENVS, seed)
-    return algorithm(policy, env, seed=seed, policy_kwargs=policy_kwargs, **FIELD_KWARGS)
+    return algorithm(policy, env, seed=seed, policy_kwargs=policy_kwargs, **learner_kwargs(learner))
 
 
 def resident_mb() -> float:
@@ -135,7 +151,7 @@ def train(run: Run, directory: Path) -> dict[str, Any]:
             "class": algorithm.__name__,
             "policy": policy,
             "policy_kwargs": policy_kwargs,
-            **FIELD_KWARGS,
+            **learner_kwargs(run.learner),
         },
         reward="team" if run.learner in TEAM_REWARD else "own",
     )
