@@ -64,7 +64,7 @@ def test_both_modes_are_scored_and_the_sampled_one_repeats_with_its_seed():
 def test_each_side_has_its_own_settings_and_the_shared_ones_agree():
     own = workloads.ours_hyperparams("own")
     entry, key = read_hyperparams("rmaddpg", workloads.SPREAD_ZOO_ENV)
-    assert key == "default" and own == {k: v for k, v in entry.items() if k != "n_timesteps"}
+    assert key == workloads.SPREAD_ZOO_ENV and own == {k: v for k, v in entry.items() if k != "n_timesteps"}
     assert peer.agilerl_settings("own") == peer.AGILERL_OWN and peer.AGILERL_OWN["maddpg"] == {}
     ours, theirs = workloads.ours_hyperparams("shared"), peer.agilerl_settings("shared", RATES)
     maddpg = theirs["maddpg"]
@@ -166,7 +166,9 @@ def test_the_quick_run_trains_ours_at_both_settings_and_resumes(tmp_path, monkey
         given = record["hyperparameters"]["recurrent_maddpg"]
         expected = workloads.ours_hyperparams(name)
         assert {key: given[key] for key in expected} == json.loads(json.dumps(expected))
-        assert given["gradient_steps"] == 1 and given["seed"] == 0  # the package's defaults, filled in
+        filled = set(given) - set(expected)  # the package's defaults, filled in beside the settings
+        assert given["seed"] == 0 and {"actor_entropy", "max_grad_norm"} <= filled
+        assert record["code"] and record["steps_requested"] == 200  # the commit and the steps asked for
     assert set(report["comparison"]["cells"]) == {
         "own/greedy",
         "own/sampled",

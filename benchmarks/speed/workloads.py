@@ -21,6 +21,7 @@ import numpy as np
 import torch as th
 
 from benchmarks.harness.evaluation import mean_and_error, over_seeds, versus
+from benchmarks.harness.runner import provenance
 from benchmarks.speed.agilerl_maddpg import (
     MODES,
     RETURN_WINDOW,
@@ -245,8 +246,8 @@ def run_agilerl(
 def ours_hyperparams(settings: str, n_envs: int = 1) -> dict[str, Any]:
     """RecurrentMADDPG's arguments (``policy`` and ``n_envs`` among them) at ``settings``.
 
-    ``own``: our zoo's entry for simple_spread (``sb3_rmaddpg/zoo/hyperparams/rmaddpg.yml``: it has none, so
-    its ``default``, what ``python -m sb3_rmaddpg.zoo.train --env mpe2.simple_spread_v4`` trains with) less
+    ``own``: our zoo's entry for simple_spread (``sb3_rmaddpg/zoo/hyperparams/rmaddpg.yml``, the field
+    study's settings: what ``python -m sb3_rmaddpg.zoo.train --env mpe2.simple_spread_v4`` trains with) less
     its budget; the rest are the package's defaults. ``shared``: AgileRL's shared settings
     (:func:`benchmarks.speed.agilerl_maddpg.agilerl_settings`): sequences of one step make ``batch_size``
     count transitions, and with ``n_envs`` envs ``train_freq`` counts vector steps as AgileRL's
@@ -513,6 +514,8 @@ def run_returns(
         if unknown := sorted(set(given) - set(known)):
             raise ValueError(f"{kind} {unknown}: expected some of {list(known)}")
     directory.mkdir(parents=True, exist_ok=True)
+    # the commit each run trained on (with the diff's hash from a checkout with changes), as the studies'
+    code = provenance(allow_dirty=True, outputs=[directory])
     for seed in seeds:
         for name in settings:
             for runner in runners:
@@ -526,6 +529,7 @@ def run_returns(
                     record, model = train_ours(name, steps, seed)
                     record |= evaluate_modes(ours_policy_of(model), eval_episodes, seed)
                 record |= {"runner": runner, "settings": name, "seed": seed, "wall_s": time.time() - start}
+                record |= code | {"steps_requested": steps}
                 write_report(path, record | {"load_average_1min": load_average()})
                 print(
                     f"{runner} {name} seed {seed}: train {record['train_return']:.2f}, greedy "
