@@ -96,12 +96,72 @@ def _percent(numbers: Numbers, percent: bool) -> Numbers:
     return tuple(n / 100 for n in numbers) if percent else numbers
 
 
-def _field(learner: str, r: "Results") -> tuple[Any, ...]:
-    """The field study's speaker-listener row of ``learner``: mean, s.e., per-seed returns, shares, steps
-    and training seconds to the midpoint (benchmarks/results/field/summary.json)."""
-    entry = r.json("field/summary.json")["simple_speaker_listener"]["learners"][learner]
+def _field(learner: str, r: "Results", task: str = "simple_speaker_listener") -> tuple[Any, ...]:
+    """The field study's row of ``learner`` on ``task``: mean, s.e., per-seed returns, shares, steps and
+    training seconds to the midpoint (benchmarks/results/field/summary.json)."""
+    entry = r.json("field/summary.json")[task]["learners"][learner]
     keys = ("mean", "se", "per_seed", "share", "steps_to_midpoint", "train_s_to_midpoint")
     return tuple(entry[key] for key in keys)
+
+
+def _field_team(r: "Results", task: str, team: str) -> float:
+    """A scripted team's mean return on ``task`` in the field report's summary."""
+    return r.json("field/summary.json")[task]["references"][team]
+
+
+def _channel(r: "Results", name: str, seed: str, key: str) -> float:
+    """``field channel``'s ``key`` (``mi_goal_word``, ``at_goal``) of a learner's seed or a scripted team
+    (seed ``scripted``) on simple_reference (benchmarks/results/field/channel.json)."""
+    return r.json("field/channel.json")[name][seed][key]
+
+
+def _spread_and_reference(r: "Results") -> Numbers:
+    """The field study's spread and reference numbers, in the order README's paragraph prints them."""
+    spread, reference, team = (
+        _field(learner, r, task)
+        for learner, task in (
+            ("rmaddpg", "simple_spread"),
+            ("rmaddpg", "simple_reference"),
+            ("rmaddpg-team", "simple_reference"),
+        )
+    )
+    talk, ignore = "say the other's goal", "ignore the channel"
+    team_seeds = r.json("field/channel.json")["rmaddpg-team"]
+    return (
+        *spread[:2],
+        *spread[2],
+        _field_team(r, "simple_spread", "nearest landmark"),
+        min(spread[3]),
+        max(spread[3]),
+        _field_team(r, "simple_spread", "distinct landmarks"),
+        reference[0],
+        _field_team(r, "simple_reference", ignore),
+        _channel(r, "rmaddpg", "seed0", "mi_goal_word"),
+        _channel(r, talk, "scripted", "mi_goal_word"),
+        _channel(r, "rmaddpg", "seed0", "at_goal"),
+        _channel(r, ignore, "scripted", "at_goal"),
+        *team[:2],
+        *team[2],
+        min(team[3]),
+        max(team[3]),
+        _field_team(r, "simple_reference", talk),
+        *(
+            f(r.json("field/channel.json")["rmaddpg-team"][seed][key] for seed in team_seeds)
+            for key in ("mi_goal_word", "at_goal")
+            for f in (min, max)
+        ),
+    )
+
+
+def _passing(r: "Results") -> tuple[int, int]:
+    """The fewest and most steps at which the team-reward learner's reference curves first reach the team
+    that ignores the channel."""
+    level = _field_team(r, "simple_reference", "ignore the channel")
+    first = [
+        next(int(p["steps"]) for p in run["curve"] if p["greedy_return"] >= level)
+        for run in r.runs("field", "raw/simple_reference/rmaddpg-team/seed*")
+    ]
+    return min(first), max(first)
 
 
 def _peer(r: "Results", *keys: str) -> tuple[Any, ...]:
@@ -1638,6 +1698,49 @@ CLAIMS = [
                 ("final", "share", "steps", "seconds", "ratio_steps", "ratio_seconds"),
             ),
         )
+    ),
+    # The field study on spread and reference (benchmarks/results/field/summary.json and channel.json).
+    Claim(
+        README,
+        "R-MADDPG ends at {:.1f} ± {:.1f} (seeds {:.1f}, {:.1f}, {:.1f}), above the team whose agents each "
+        "head for their nearest landmark ({:.1f}) on every seed and {:.0%}-{:.0%} of the way to the team "
+        "on distinct landmarks ({:.1f}), still rising at 2,000,000 steps. On reference, on each agent's "
+        "own reward R-MADDPG ends below the team that ignores the channel: {:.1f} against {:.1f} (seed 0). "
+        "Its words name the goals in part ({:.2f} bits between the goal an agent sees and the word it "
+        "says, {:.2f} for the team that talks) but the agents do not go where they are told ({:.0%} end "
+        "nearest their own goal, {:.0%} for the team that ignores the channel;",
+        lambda r: only_if(
+            _spread_and_reference(r)[:15],
+            min(_field("rmaddpg", r, "simple_spread")[3]) > 0
+            and _field("rmaddpg", r, "simple_reference")[0]
+            < _field_team(r, "simple_reference", "ignore the channel"),
+            "every spread seed above the nearest-landmark team, reference below the channel-ignoring team",
+        ),
+    ),
+    Claim(
+        README,
+        "R-MADDPG ends above the team that ignores the channel on every seed so far: {:.1f} ± {:.1f} over 3 "
+        "seeds ({:.1f}, {:.1f}, {:.1f}; seed 2 still to run), {:.0%}-{:.0%} of the way to the team that "
+        "talks ({:.1f}). Its channel emerges late: its curve first passes the team that ignores the channel "
+        "at {:,} to {:,} steps, and at 2,000,000 its words carry {:.2f}-{:.2f} bits and {:.0%}-{:.0%} of "
+        "the agents end nearest their own goal.",
+        lambda r: only_if(
+            (*_spread_and_reference(r)[15:23], *_passing(r), *_spread_and_reference(r)[23:]),
+            min(_field("rmaddpg-team", r, "simple_reference")[3]) > 0,
+            "every team-reward seed above the channel-ignoring team",
+        ),
+    ),
+    Claim(
+        RESULTS,
+        "spread {:.1f} ± {:.1f} over 3 seeds ({:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way from the "
+        "team whose agents head for their nearest landmark ({:.1f}) to the team on distinct landmarks "
+        "({:.1f}); reference on each agent's own reward {:.1f} (seed 0), below the team that ignores the "
+        "channel ({:.1f}), its agents at their own goal in {:.0%} of episodes; every agent on the team's "
+        "reward (`TeamReward`, as EPyMARL trains) {:.1f} ± {:.1f} over 3 seeds ({:.1f}, {:.1f}, {:.1f}), "
+        "{:.0%}-{:.0%} of the way to the team that talks ({:.1f})",
+        lambda r: (lambda v: (*v[:5], v[6], v[7], v[5], v[8], v[9], v[10], v[13], *v[15:23]))(
+            _spread_and_reference(r)
+        ),
     ),
     # The grid-world study's first runs (benchmarks/results/gridworlds/summary.json): one seed each.
     *(
