@@ -153,13 +153,13 @@ def _spread_and_reference(r: "Results") -> Numbers:
     )
 
 
-def _passing(r: "Results") -> tuple[int, int]:
-    """The fewest and most steps at which the team-reward learner's reference curves first reach the team
-    that ignores the channel."""
+def _passing(r: "Results", learner: str = "rmaddpg-team") -> tuple[int, int]:
+    """The fewest and most steps at which ``learner``'s reference curves first reach the team that ignores
+    the channel."""
     level = _field_team(r, "simple_reference", "ignore the channel")
     first = [
         next(int(p["steps"]) for p in run["curve"] if p["greedy_return"] >= level)
-        for run in r.runs("field", "raw/simple_reference/rmaddpg-team/seed*")
+        for run in r.runs("field", f"raw/simple_reference/{learner}/seed*")
     ]
     return min(first), max(first)
 
@@ -1728,6 +1728,18 @@ CLAIMS = [
             (*_spread_and_reference(r)[15:23], *_passing(r), *_spread_and_reference(r)[23:]),
             min(_field("rmaddpg-team", r, "simple_reference")[3]) > 0,
             "every team-reward seed above the channel-ignoring team",
+        ),
+    ),
+    Claim(
+        README,
+        "it ends at {:.1f}, {:.0%} of the way, past the team that ignores the channel at {:,} steps, its "
+        "words carrying {:.2f} bits and {:.0%} of its agents ending at their own goal",
+        lambda r: (
+            _field("rmaddpg-team-nstep3", r, "simple_reference")[0],
+            _field("rmaddpg-team-nstep3", r, "simple_reference")[3][0],
+            _passing(r, "rmaddpg-team-nstep3")[0],
+            _channel(r, "rmaddpg-team-nstep3", "seed0", "mi_goal_word"),
+            _channel(r, "rmaddpg-team-nstep3", "seed0", "at_goal"),
         ),
     ),
     Claim(
