@@ -50,14 +50,14 @@ def test_tune_and_train_an_mpe2_task(tmp_path: Path) -> None:
     for trial in trials:
         assert trial.value == pytest.approx(trial.user_attrs["eval_reward"])
         assert list(trial.intermediate_values) == [1, 2]
-        # the file has no entry for the task: its 'default' entry, with --hyperparams over it
+        # the file's entry for the task, with --hyperparams over it
         assert trial.user_attrs["hyperparams"]["policy"] == "LstmPolicy"
         assert trial.user_attrs["hyperparams"]["n_envs"] == 2
     assert study.user_attrs["config"]["env"] == SPREAD
-    assert "with entry 'default', up to 2 trial(s) here of 200 timesteps" in out
+    assert f"with entry '{SPREAD}', up to 2 trial(s) here of 200 timesteps" in out
     entry = yaml.safe_load(out[out.index(f"{SPREAD}:") :].split("\n\n")[0])[SPREAD]
     assert entry["batch_size"] == 4 and entry["env_kwargs"] == {"N": 2, "max_cycles": 10}
-    # the file's entry says 100,000 steps; the trials ran --n-timesteps 200 (whole rollouts of 20 steps)
+    # the file's entry says 2,000,000 steps; the trials ran --n-timesteps 200 (whole rollouts of 20 steps)
     study_dir = tmp_path / "rmaddpg" / "studies" / study.study_name
     assert f"Report of study {study.study_name!r} in {study_dir}/: trials.csv" in out
     csv = pd.read_csv(study_dir / "trials.csv")
