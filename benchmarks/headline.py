@@ -115,8 +115,12 @@ def _channel(r: "Results", name: str, seed: str, key: str) -> float:
     return r.json("field/channel.json")[name][seed][key]
 
 
-def _spread_and_reference(r: "Results") -> Numbers:
-    """The field study's spread and reference numbers, in the order README's paragraph prints them."""
+def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
+    """The field study's spread and reference numbers by name, in the order of ``keys`` (a name of several
+    numbers gives them all): R-MADDPG's ``spread`` and the team-reward learner's ``team`` (mean, s.e., each
+    seed) with their ``*_shares`` (least, most), ``own`` (reference on each agent's own reward, seed 0), the
+    scripted teams' returns and the channel's measures (``*_mi``, ``*_at``; the team learner's least and
+    most over its seeds)."""
     spread, reference, team = (
         _field(learner, r, task)
         for learner, task in (
@@ -126,31 +130,28 @@ def _spread_and_reference(r: "Results") -> Numbers:
         )
     )
     talk, ignore = "say the other's goal", "ignore the channel"
-    team_seeds = r.json("field/channel.json")["rmaddpg-team"]
-    return (
-        *spread[:2],
-        *spread[2],
-        _field_team(r, "simple_spread", "nearest landmark"),
-        min(spread[3]),
-        max(spread[3]),
-        _field_team(r, "simple_spread", "distinct landmarks"),
-        reference[0],
-        _field_team(r, "simple_reference", ignore),
-        _channel(r, "rmaddpg", "seed0", "mi_goal_word"),
-        _channel(r, talk, "scripted", "mi_goal_word"),
-        _channel(r, "rmaddpg", "seed0", "at_goal"),
-        _channel(r, ignore, "scripted", "at_goal"),
-        *team[:2],
-        *team[2],
-        min(team[3]),
-        max(team[3]),
-        _field_team(r, "simple_reference", talk),
-        *(
-            f(r.json("field/channel.json")["rmaddpg-team"][seed][key] for seed in team_seeds)
-            for key in ("mi_goal_word", "at_goal")
-            for f in (min, max)
-        ),
-    )
+    team_seeds = r.json("field/channel.json")["rmaddpg-team"].values()
+    named: dict[str, Numbers] = {
+        "spread": (*spread[:2], *spread[2]),
+        "spread_shares": (min(spread[3]), max(spread[3])),
+        "nearest": (_field_team(r, "simple_spread", "nearest landmark"),),
+        "distinct": (_field_team(r, "simple_spread", "distinct landmarks"),),
+        "own": (reference[0],),
+        "ignore": (_field_team(r, "simple_reference", ignore),),
+        "talk": (_field_team(r, "simple_reference", talk),),
+        "own_mi": (_channel(r, "rmaddpg", "seed0", "mi_goal_word"),),
+        "talk_mi": (_channel(r, talk, "scripted", "mi_goal_word"),),
+        "own_at": (_channel(r, "rmaddpg", "seed0", "at_goal"),),
+        "ignore_at": (_channel(r, ignore, "scripted", "at_goal"),),
+        "team": (*team[:2], *team[2]),
+        "team_shares": (min(team[3]), max(team[3])),
+        **{
+            f"team_{short}": (min(s[key] for s in team_seeds), max(s[key] for s in team_seeds))
+            for short, key in (("mi", "mi_goal_word"), ("at", "at_goal"))
+        },
+        "team_passing": _passing(r),
+    }
+    return tuple(number for key in keys for number in named[key])
 
 
 def _passing(r: "Results", learner: str = "rmaddpg-team") -> tuple[int, int]:
@@ -1710,7 +1711,11 @@ CLAIMS = [
         "says, {:.2f} for the team that talks) but the agents do not go where they are told ({:.0%} end "
         "nearest their own goal, {:.0%} for the team that ignores the channel;",
         lambda r: only_if(
-            _spread_and_reference(r)[:15],
+            _spread_and_reference(
+                r,
+                *("spread", "nearest", "spread_shares", "distinct", "own", "ignore"),
+                *("own_mi", "talk_mi", "own_at", "ignore_at"),
+            ),
             min(_field("rmaddpg", r, "simple_spread")[3]) > 0
             and _field("rmaddpg", r, "simple_reference")[0]
             < _field_team(r, "simple_reference", "ignore the channel"),
@@ -1725,7 +1730,7 @@ CLAIMS = [
         "at {:,} to {:,} steps, and at 2,000,000 its words carry {:.2f}-{:.2f} bits and {:.0%}-{:.0%} of "
         "the agents end nearest their own goal.",
         lambda r: only_if(
-            (*_spread_and_reference(r)[15:23], *_passing(r), *_spread_and_reference(r)[23:]),
+            _spread_and_reference(r, "team", "team_shares", "talk", "team_passing", "team_mi", "team_at"),
             min(_field("rmaddpg-team", r, "simple_reference")[3]) > 0,
             "every team-reward seed above the channel-ignoring team",
         ),
@@ -1750,8 +1755,10 @@ CLAIMS = [
         "channel ({:.1f}), its agents at their own goal in {:.0%} of episodes; every agent on the team's "
         "reward (`TeamReward`, as EPyMARL trains) {:.1f} ± {:.1f} over 3 seeds ({:.1f}, {:.1f}, {:.1f}), "
         "{:.0%}-{:.0%} of the way to the team that talks ({:.1f})",
-        lambda r: (lambda v: (*v[:5], v[6], v[7], v[5], v[8], v[9], v[10], v[13], *v[15:23]))(
-            _spread_and_reference(r)
+        lambda r: _spread_and_reference(
+            r,
+            *("spread", "spread_shares", "nearest", "distinct", "own", "ignore", "own_at"),
+            *("team", "team_shares", "talk"),
         ),
     ),
     # The grid-world study's first runs (benchmarks/results/gridworlds/summary.json): one seed each.
