@@ -72,6 +72,13 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     "rmatd3": ("RecurrentMATD3", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
     "rmaddpg-team": ("R-MADDPG, team reward", "tab:purple", RecurrentMADDPG, "LstmPolicy", {}),
     # RecurrentMATD3 reduced to R-MADDPG, for its 3-step targets
+    "rmaddpg-nstep3": (
+        "R-MADDPG, 3-step targets",
+        "tab:olive",
+        RecurrentMATD3,
+        "LstmPolicy",
+        {"n_critics": 1},
+    ),
     "rmaddpg-team-nstep3": (
         "R-MADDPG, team reward, 3-step targets",
         "tab:brown",
@@ -82,7 +89,9 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
 }
 #: Learners' keyword arguments over :data:`FIELD_KWARGS`: 3-step targets, since a word acts one step after
 #: it is said (the levers pilot's soonest midpoint on speaker-listener).
-LEARNER_KWARGS: dict[str, dict[str, Any]] = {"rmaddpg-team-nstep3": {"n_steps": 3, **AS_MADDPG}}
+LEARNER_KWARGS: dict[str, dict[str, Any]] = {
+    name: {"n_steps": 3, **AS_MADDPG} for name in ("rmaddpg-nstep3", "rmaddpg-team-nstep3")
+}
 #: Learners whose agents are all trained on the team's reward (:class:`~sb3_rmaddpg.envs.rewards.TeamReward`:
 #: the mean over the agents' rewards, EPyMARL's common reward up to scale) instead of each on its own. They
 #: are scored on the task as shipped, whose team return is the same.
