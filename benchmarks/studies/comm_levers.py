@@ -66,6 +66,9 @@ LEVERS: dict[str, dict[str, Any]] = {
     "nstep-3+hard-targets": {"n_steps": 3, **AS_MADDPG, "tau": 1.0, "target_update_interval": 50},
     "gumbel-2": {"policy_kwargs": {"gumbel_temperature": 2.0}},
     "utd-4x": {"gradient_steps": 64},
+    # the field study's setting at EPyMARL's update-to-data ratio (0.04 updates per step), its target copies
+    # still every 5,000 steps (200 updates here)
+    "utd-4x+hard-targets": {"gradient_steps": 64, "tau": 1.0, "target_update_interval": 200},
     "batch-128": {"batch_size": 128},
     "tau-0.05": {"tau": 0.05},
     "actor-reg-0.1": {"actor_regularization": 0.1},
