@@ -117,20 +117,14 @@ def _channel(r: "Results", name: str, seed: str, key: str) -> float:
 
 def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
     """The field study's spread and reference numbers by name, in the order of ``keys`` (a name of several
-    numbers gives them all): R-MADDPG's ``spread`` and the team-reward learner's ``team`` (mean, s.e., each
-    seed) with their ``*_shares`` (least, most), ``own`` (reference on each agent's own reward, seed 0), the
-    scripted teams' returns and the channel's measures (``*_mi``, ``*_at``; the team learner's least and
-    most over its seeds)."""
-    spread, reference, team = (
-        _field(learner, r, task)
-        for learner, task in (
-            ("rmaddpg", "simple_spread"),
-            ("rmaddpg", "simple_reference"),
-            ("rmaddpg-team", "simple_reference"),
-        )
-    )
+    numbers gives them all): R-MADDPG's ``spread``, and on reference the team-reward learner's ``team`` and
+    its 3-step twin's ``nstep`` (mean, s.e., each seed), with their ``*_shares`` (least, most), ``*_passing``
+    (:func:`_passing`) and the channel's ``*_mi`` and ``*_at`` (least and most over seeds); ``nstep_gain``
+    (the 3-step learner's mean less the team learner's, and its s.e.); ``own`` (reference on each agent's
+    own reward, seed 0) and its channel's ``own_mi`` and ``own_at``; the scripted teams' returns."""
+    spread, reference = (_field("rmaddpg", r, task) for task in ("simple_spread", "simple_reference"))
     talk, ignore = "say the other's goal", "ignore the channel"
-    team_seeds = r.json("field/channel.json")["rmaddpg-team"].values()
+    channel = r.json("field/channel.json")
     named: dict[str, Numbers] = {
         "spread": (*spread[:2], *spread[2]),
         "spread_shares": (min(spread[3]), max(spread[3])),
@@ -143,20 +137,27 @@ def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
         "talk_mi": (_channel(r, talk, "scripted", "mi_goal_word"),),
         "own_at": (_channel(r, "rmaddpg", "seed0", "at_goal"),),
         "ignore_at": (_channel(r, ignore, "scripted", "at_goal"),),
-        "team": (*team[:2], *team[2]),
-        "team_shares": (min(team[3]), max(team[3])),
-        **{
-            f"team_{short}": (min(s[key] for s in team_seeds), max(s[key] for s in team_seeds))
-            for short, key in (("mi", "mi_goal_word"), ("at", "at_goal"))
-        },
-        "team_passing": _passing(r),
     }
+    rows = {}
+    for name, learner in (("team", "rmaddpg-team"), ("nstep", "rmaddpg-team-nstep3")):
+        rows[name] = row = _field(learner, r, "simple_reference")
+        seeds = channel[learner].values()
+        named |= {
+            name: (*row[:2], *row[2]),
+            f"{name}_shares": (min(row[3]), max(row[3])),
+            f"{name}_passing": _passing(r, learner),
+            **{
+                f"{name}_{short}": (min(s[key] for s in seeds), max(s[key] for s in seeds))
+                for short, key in (("mi", "mi_goal_word"), ("at", "at_goal"))
+            },
+        }
+    named["nstep_gain"] = versus(rows["nstep"][2], rows["team"][2])
     return tuple(number for key in keys for number in named[key])
 
 
-def _passing(r: "Results", learner: str = "rmaddpg-team") -> tuple[int, int]:
+def _passing(r: "Results", learner: str) -> tuple[int, int]:
     """The fewest and most steps at which ``learner``'s reference curves first reach the team that ignores
-    the channel."""
+    the channel (a seed whose curve never does is an error: the claims say every seed passes)."""
     level = _field_team(r, "simple_reference", "ignore the channel")
     first = [
         next(int(p["steps"]) for p in run["curve"] if p["greedy_return"] >= level)
@@ -1703,13 +1704,13 @@ CLAIMS = [
     # The field study on spread and reference (benchmarks/results/field/summary.json and channel.json).
     Claim(
         README,
-        "R-MADDPG ends at {:.1f} ± {:.1f} (seeds {:.1f}, {:.1f}, {:.1f}), above the team whose agents each "
-        "head for their nearest landmark ({:.1f}) on every seed and {:.0%}-{:.0%} of the way to the team "
-        "on distinct landmarks ({:.1f}), still rising at 2,000,000 steps. On reference, on each agent's "
-        "own reward R-MADDPG ends below the team that ignores the channel: {:.1f} against {:.1f} (seed 0). "
-        "Its words name the goals in part ({:.2f} bits between the goal an agent sees and the word it "
-        "says, {:.2f} for the team that talks) but the agents do not go where they are told ({:.0%} end "
-        "nearest their own goal, {:.0%} for the team that ignores the channel;",
+        "R-MADDPG ends at {:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, {:.1f}), above the team "
+        "whose agents each head for their nearest landmark ({:.1f}) on every seed and {:.0%}-{:.0%} of the "
+        "way to the team on distinct landmarks ({:.1f}), still rising at 2,000,000 steps. On reference, on "
+        "each agent's own reward R-MADDPG ends below the team that ignores the channel: {:.1f} against "
+        "{:.1f} (seed 0). Its words name the goals in part ({:.2f} bits between the goal an agent sees and "
+        "the word it says, {:.2f} for the team that talks) but the agents do not go where they are told "
+        "({:.0%} end nearest their own goal, {:.0%} for the team that ignores the channel;",
         lambda r: only_if(
             _spread_and_reference(
                 r,
@@ -1724,11 +1725,11 @@ CLAIMS = [
     ),
     Claim(
         README,
-        "R-MADDPG ends above the team that ignores the channel on every seed so far: {:.1f} ± {:.1f} over 3 "
-        "seeds ({:.1f}, {:.1f}, {:.1f}; seed 2 still to run), {:.0%}-{:.0%} of the way to the team that "
-        "talks ({:.1f}). Its channel emerges late: its curve first passes the team that ignores the channel "
-        "at {:,} to {:,} steps, and at 2,000,000 its words carry {:.2f}-{:.2f} bits and {:.0%}-{:.0%} of "
-        "the agents end nearest their own goal.",
+        "R-MADDPG ends above the team that ignores the channel on every seed: {:.1f} ± {:.1f} over 4 seeds "
+        "({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way to the team that talks ({:.1f}). Its "
+        "channel emerges late: its curve first passes the team that ignores the channel at {:,} to {:,} "
+        "steps, and at 2,000,000 its words carry {:.2f}-{:.2f} bits and {:.0%}-{:.0%} of the agents end "
+        "nearest their own goal.",
         lambda r: only_if(
             _spread_and_reference(r, "team", "team_shares", "talk", "team_passing", "team_mi", "team_at"),
             min(_field("rmaddpg-team", r, "simple_reference")[3]) > 0,
@@ -1737,28 +1738,31 @@ CLAIMS = [
     ),
     Claim(
         README,
-        "it ends at {:.1f}, {:.0%} of the way, past the team that ignores the channel at {:,} steps, its "
-        "words carrying {:.2f} bits and {:.0%} of its agents ending at their own goal",
-        lambda r: (
-            _field("rmaddpg-team-nstep3", r, "simple_reference")[0],
-            _field("rmaddpg-team-nstep3", r, "simple_reference")[3][0],
-            _passing(r, "rmaddpg-team-nstep3")[0],
-            _channel(r, "rmaddpg-team-nstep3", "seed0", "mi_goal_word"),
-            _channel(r, "rmaddpg-team-nstep3", "seed0", "at_goal"),
+        "it ends at {:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way, "
+        "{:.1f} ± {:.1f} above the team reward alone, past the team that ignores the channel at {:,} to {:,} "
+        "steps, its words carrying {:.2f}-{:.2f} bits and {:.0%}-{:.0%} of its agents ending at their own "
+        "goal.",
+        lambda r: only_if(
+            _spread_and_reference(
+                r, "nstep", "nstep_shares", "nstep_gain", "nstep_passing", "nstep_mi", "nstep_at"
+            ),
+            _spread_and_reference(r, "nstep_gain")[0] > 2 * _spread_and_reference(r, "nstep_gain")[1],
+            "3-step targets above the team reward alone by more than 2 s.e. over seeds",
         ),
     ),
     Claim(
         RESULTS,
-        "spread {:.1f} ± {:.1f} over 3 seeds ({:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way from the "
-        "team whose agents head for their nearest landmark ({:.1f}) to the team on distinct landmarks "
+        "spread {:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} of the way from "
+        "the team whose agents head for their nearest landmark ({:.1f}) to the team on distinct landmarks "
         "({:.1f}); reference on each agent's own reward {:.1f} (seed 0), below the team that ignores the "
         "channel ({:.1f}), its agents at their own goal in {:.0%} of episodes; every agent on the team's "
-        "reward (`TeamReward`, as EPyMARL trains) {:.1f} ± {:.1f} over 3 seeds ({:.1f}, {:.1f}, {:.1f}), "
-        "{:.0%}-{:.0%} of the way to the team that talks ({:.1f})",
+        "reward (`TeamReward`, as EPyMARL trains) {:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, "
+        "{:.1f}), {:.0%}-{:.0%} of the way to the team that talks ({:.1f}); with 3-step targets as well "
+        "{:.1f} ± {:.1f} ({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%}",
         lambda r: _spread_and_reference(
             r,
             *("spread", "spread_shares", "nearest", "distinct", "own", "ignore", "own_at"),
-            *("team", "team_shares", "talk"),
+            *("team", "team_shares", "talk", "nstep", "nstep_shares"),
         ),
     ),
     # The grid-world study's first runs (benchmarks/results/gridworlds/summary.json): one seed each.

@@ -576,30 +576,33 @@ def test_the_mpe2_entries_load_and_run_a_few_steps(tmp_path: Path) -> None:
         ("rmaddpg", "mpe2.simple_spread_v4"),
         ("rmaddpg", "mpe2.simple_reference_v3"),
         ("rmatd3", "mpe2.simple_speaker_listener_v4"),
+        ("rmatd3", "mpe2.simple_reference_v3"),
     } <= set(found)
 
 
 @pytest.mark.parametrize(
-    ("env_id", "learner"),
+    ("algo", "env_id", "learner"),
     [
-        ("mpe2.simple_speaker_listener_v4", "rmaddpg"),
-        ("mpe2.simple_spread_v4", "rmaddpg"),
-        ("mpe2.simple_reference_v3", "rmaddpg-team"),
+        ("rmaddpg", "mpe2.simple_speaker_listener_v4", "rmaddpg"),
+        ("rmaddpg", "mpe2.simple_spread_v4", "rmaddpg"),
+        ("rmaddpg", "mpe2.simple_reference_v3", "rmaddpg-team"),
+        ("rmatd3", "mpe2.simple_reference_v3", "rmaddpg-team-nstep3"),
     ],
 )
-def test_the_zoos_mpe2_entries_are_the_field_studys_settings(env_id: str, learner: str) -> None:
-    """``python -m zoo.train --algo rmaddpg --env ENV`` trains what the field study measured: its learner
+def test_the_zoos_mpe2_entries_are_the_field_studys_settings(algo: str, env_id: str, learner: str) -> None:
+    """``python -m zoo.train --algo ALGO --env ENV`` trains what the field study measured: its learner
     (on the team's reward where the study's learner is), envs and settings, for no more than its steps."""
     from benchmarks.studies import field
 
-    hyperparams, entry = read_hyperparams("rmaddpg", env_id)
+    hyperparams, entry = read_hyperparams(algo, env_id)
     assert entry == env_id
     _, _, algorithm, policy, policy_kwargs = field.LEARNERS[learner]
-    assert ALGOS["rmaddpg"] is algorithm and hyperparams.pop("policy") == policy and not policy_kwargs
+    assert ALGOS[algo] is algorithm and hyperparams.pop("policy") == policy
+    assert hyperparams.pop("policy_kwargs", {}) == policy_kwargs
     assert hyperparams.pop("n_envs") == field.N_ENVS and hyperparams.pop("n_timesteps") <= field.STEPS
     wrapper = hyperparams.pop("env_wrapper", None)
     assert (wrapper == "sb3_rmaddpg.envs.rewards.TeamReward") == (learner in field.TEAM_REWARD)
-    assert hyperparams == field.FIELD_KWARGS
+    assert hyperparams == field.learner_kwargs(learner)
 
 
 REFERENCE = "mpe2.simple_reference_v3"

@@ -41,8 +41,8 @@ mpe2.simple_speaker_listener_v4:
   target_update_interval: 50
 
 # mpe2's spread as shipped (3 agents, 25 steps, discrete): speaker-listener's settings above. The field study at
-# 2,000,000 steps (benchmarks/results/field/results.md, 3 seeds so far): -11.5 +- 0.2, every seed above the
-# scripted team whose agents each head for their nearest landmark (-16.1), half-way to the team on distinct
+# 2,000,000 steps (benchmarks/results/field/results.md, 4 seeds): -11.7 +- 0.2, every seed above the scripted
+# team whose agents each head for their nearest landmark (-16.1), about half-way to the team on distinct
 # landmarks (-7.8), still rising.
 mpe2.simple_spread_v4:
   n_timesteps: 2000000
@@ -58,8 +58,9 @@ mpe2.simple_spread_v4:
 # mpe2's reference as shipped: the same settings, every agent trained on the team's reward (the mean of the
 # agents' rewards, EPyMARL's common reward up to scale). On its own reward (mpe2's local_ratio 0.5) an agent's
 # own moves weigh a quarter of it, and R-MADDPG ended below the team that ignores the channel (-18.3 against
-# -17.1, seed 0); on the team's reward -14.7 +- 0.7 over 3 seeds, every one above it, the channel emerging
-# after 1,700,000 steps (benchmarks/results/field/results.md, learner rmaddpg-team).
+# -17.1, seed 0); on the team's reward -14.8 +- 0.5 over 4 seeds, every one above it, the channel emerging
+# after 1,700,000 steps (benchmarks/results/field/results.md, learner rmaddpg-team). rmatd3.yml's entry adds
+# 3-step targets: -12.3 +- 0.5, the channel emerging sooner.
 mpe2.simple_reference_v3:
   n_timesteps: 2000000
   policy: LstmPolicy

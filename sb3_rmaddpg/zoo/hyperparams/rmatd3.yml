@@ -23,6 +23,29 @@ mpe2.simple_speaker_listener_v4:
   policy_kwargs:
     n_critics: 1
 
+# mpe2's reference as shipped: R-MADDPG as above with 3-step targets, every agent trained on the team's reward,
+# at the field study's settings (rmaddpg.yml's entry: hard target copies every 50 updates). The field study at
+# 2,000,000 steps (benchmarks/results/field/results.md, learner rmaddpg-team-nstep3, 4 seeds): -12.3 +- 0.5,
+# every seed above the team that ignores the channel (-17.1), 38%-63% of the way to the team that talks
+# (-7.9); 2.6 +- 0.7 above the team reward alone (rmaddpg.yml's entry), its curves past the team that
+# ignores the channel at 1,310,400-1,612,800 steps (the team reward alone: 1,713,600-1,915,200).
+mpe2.simple_reference_v3:
+  n_timesteps: 2000000
+  policy: LstmPolicy
+  n_envs: 16
+  env_wrapper: sb3_rmaddpg.envs.rewards.TeamReward
+  batch_size: 32
+  learning_starts: 3200
+  gradient_steps: 16
+  learning_rate: 0.001
+  tau: 1.0
+  target_update_interval: 50
+  n_steps: 3
+  policy_delay: 1
+  target_policy_noise: 0.0
+  policy_kwargs:
+    n_critics: 1
+
 default:
   n_timesteps: 100000
   policy: MlpPolicy
