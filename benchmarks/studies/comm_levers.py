@@ -219,14 +219,14 @@ def report(out: Path) -> None:
     way from the listener that ignores the word to the team that talks, the steps to their midpoint and the
     final channel."""
     runs = {
-        r.parent.name: json.loads((r / "result.json").read_text())
+        (r.parent.name, r.name): json.loads((r / "result.json").read_text())
         for r in finished_runs(out, f"raw/{TASK}/*/seed*")
     }
     references = reference_returns(TASK, out.parent)  # the mpe study's, on the same fixed episodes
     informed, uninformed = (float(references[name].mean()) for name in REFERENCE_TEAMS[TASK])
     midpoint = (informed + uninformed) / 2
     lines = [
-        "# Levers for communication on speaker-listener (R-MADDPG, one seed each)",
+        "# Levers for communication on speaker-listener (R-MADDPG, seed 0 of each)",
         "",
         "Written by `python -m benchmarks.studies.comm_levers report`; runs by `python -m "
         f"benchmarks.studies.comm_levers run --seeds 1 --jobs 2`. Base settings `{BASE_KWARGS}` on "
@@ -238,7 +238,8 @@ def report(out: Path) -> None:
         "I(goal; word) in bits (log2 3 = 1.58 for a word per goal); *at goal*: the share of the final "
         "episodes whose listener ends nearest the goal (1.0 for the scripted team that talks, 0.24 for the "
         "one that ignores the word); *value gap*: the speaker's critic's best word's value minus its worst's "
-        "at the end (`comm_stats`; '-' for runs trained before it was measured). One seed each: a pilot "
+        "at the end (`comm_stats`; '-' for runs trained before it was measured). Seed 0 of each (a row "
+        "per further seed where one ran): a pilot "
         "that says which levers to run on every seed, not a result about any lever; train s were measured on "
         "a shared, loaded machine.",
         "",
@@ -246,8 +247,11 @@ def report(out: Path) -> None:
         "at goal | value gap | train s | code |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for lever in (name for name in LEVERS if name in runs):
-        result = runs[lever]
+    for (lever, seed), result in sorted(
+        runs.items(), key=lambda item: (list(LEVERS).index(item[0][0]), item[0][1])
+    ):
+        # seed 0 is the pilot's row of each lever; a lever with more seeds gets a row for each
+        label = lever if seed == "seed0" else f"{lever}, {seed.replace('seed', 'seed ')}"
         at = {round(p["steps"] / 200_000): p["greedy_return"] for p in result["curve"]}
         points = " / ".join(f"{at[k]:.1f}" if k in at else "-" for k in range(1, 6))
         final = result["final"]
@@ -255,7 +259,7 @@ def report(out: Path) -> None:
         share = (result["greedy_return"] - uninformed) / (informed - uninformed)
         at_goal, gap = (f"{final[key]:.2f}" if key in final else "-" for key in ("at_goal", "word_value_gap"))
         lines.append(
-            f"| {lever} | {points} | {result['greedy_return']:.1f} | {share:.0%} | "
+            f"| {label} | {points} | {result['greedy_return']:.1f} | {share:.0%} | "
             f"{'-' if reached is None else f'{reached:,}'} | {final['mi_goal_word']:.2f} | {at_goal} | "
             f"{gap} | {result['train_s']:.0f} | {result.get('code')} |"
         )

@@ -71,6 +71,7 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     "rmaddpg-gru": ("R-MADDPG, GRU cells", "tab:cyan", RecurrentMADDPG, "LstmPolicy", {"rnn_type": "gru"}),
     "rmatd3": ("RecurrentMATD3", "tab:blue", RecurrentMATD3, "LstmPolicy", {}),
     "rmaddpg-team": ("R-MADDPG, team reward", "tab:purple", RecurrentMADDPG, "LstmPolicy", {}),
+    "rmaddpg-utd4": ("R-MADDPG, 4x updates", "tab:pink", RecurrentMADDPG, "LstmPolicy", {}),
     # RecurrentMATD3 reduced to R-MADDPG, for its 3-step targets
     "rmaddpg-nstep3": (
         "R-MADDPG, 3-step targets",
@@ -88,9 +89,10 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
     ),
 }
 #: Learners' keyword arguments over :data:`FIELD_KWARGS`: 3-step targets, since a word acts one step after
-#: it is said (the levers pilot's soonest midpoint on speaker-listener).
+#: it is said; EPyMARL's update-to-data ratio (four times the updates, target copies still every 5,000 steps).
 LEARNER_KWARGS: dict[str, dict[str, Any]] = {
-    name: {"n_steps": 3, **AS_MADDPG} for name in ("rmaddpg-nstep3", "rmaddpg-team-nstep3")
+    **{name: {"n_steps": 3, **AS_MADDPG} for name in ("rmaddpg-nstep3", "rmaddpg-team-nstep3")},
+    "rmaddpg-utd4": LEVERS["utd-4x+hard-targets"],
 }
 #: Learners whose agents are all trained on the team's reward (:class:`~sb3_rmaddpg.envs.rewards.TeamReward`:
 #: the mean over the agents' rewards, EPyMARL's common reward up to scale) instead of each on its own. They
