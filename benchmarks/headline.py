@@ -186,6 +186,24 @@ def _peer(r: "Results", *keys: str) -> tuple[Any, ...]:
     return tuple(values[key] for key in keys)
 
 
+def _utd(r: "Results") -> tuple[Any, ...]:
+    """The levers pilot's ``utd-4x+hard-targets`` runs on speaker-listener, seed 0 then seed 1 (its report's
+    rows): the steps to the midpoint between the listener that ignores the word and the team that talks, the
+    training seconds at that curve point (from the runs), the final greedy return and its share of the way."""
+    rows = ("utd-4x+hard-targets", "utd-4x+hard-targets, seed 1")
+    steps = [r.cell(LEVERS_REPORT, "to midpoint", row)[0] for row in rows]
+    runs = r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
+    return (
+        *steps,
+        *(
+            next(p["train_s"] for p in run["curve"] if p["steps"] == n)
+            for run, n in zip(runs, steps, strict=True)
+        ),
+        *(r.cell(LEVERS_REPORT, "final", row)[0] for row in rows),
+        *(r.cell(LEVERS_REPORT, "share", row)[0] / 100 for row in rows),
+    )
+
+
 def _gridworlds(r: "Results") -> tuple[float, ...]:
     """The grid-world study's one-seed rows: LBF's R-MADDPG (team return, EPyMARL's units, times the greedy
     forager), the greedy forager, LBF's MADDPG, RWARE's MADDPG and RWARE's random team."""
@@ -1818,6 +1836,39 @@ CLAIMS = [
         ),
     ),
     # README.md's levers pilot, from benchmarks/results/comm_levers/results.md.
+    *(
+        Claim(
+            file,
+            "R-MADDPG passes the midpoint at {:,.0f} and {:,.0f} steps (seeds 0 and 1; the peer at {:,.0f}, "
+            "the zoo entry at {:,.0f} to {:,.0f}), after {:.0f} and {:.0f} s of training, and ends at {:.1f} "
+            "and {:.1f} ({:.0%} and {:.0%} of the way)",
+            lambda r: (
+                *_utd(r)[:2],
+                _peer(r, "steps")[0],
+                *_range(_field("rmaddpg", r, "simple_speaker_listener")[4]),
+                *_utd(r)[2:],
+            ),
+        )
+        for file in (README, RESULTS)
+    ),
+    Claim(
+        README,
+        "It does not reach the team that talks ({:.1f}) within 500,000 steps: its best curve point by "
+        "504,000 is {:.1f} (100 fixed episodes)",
+        lambda r: only_if(
+            (
+                talk := _field_team(r, "simple_speaker_listener", "speaker names the goal"),
+                best := max(
+                    p["greedy_return"]
+                    for run in r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
+                    for p in run["curve"]
+                    if p["steps"] <= 504_000
+                ),
+            ),
+            best < talk,
+            "every curve point by 504,000 steps below the team that talks",
+        ),
+    ),
     Claim(
         README,
         "3-step targets (the word acts one step after it is said) end at {:.1f} ({:.0%} of the way from the "
