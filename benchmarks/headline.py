@@ -186,21 +186,22 @@ def _peer(r: "Results", *keys: str) -> tuple[Any, ...]:
     return tuple(values[key] for key in keys)
 
 
-def _utd(r: "Results") -> tuple[Any, ...]:
-    """The levers pilot's ``utd-4x+hard-targets`` runs on speaker-listener, seed 0 then seed 1 (its report's
-    rows): the steps to the midpoint between the listener that ignores the word and the team that talks, the
-    training seconds at that curve point (from the runs), the final greedy return and its share of the way."""
-    rows = ("utd-4x+hard-targets", "utd-4x+hard-targets, seed 1")
-    steps = [r.cell(LEVERS_REPORT, "to midpoint", row)[0] for row in rows]
+def _utd(r: "Results") -> Numbers:
+    """The levers pilot's ``utd-4x+hard-targets`` runs on speaker-listener, from its report's rows (a row per
+    seed) and the runs: the steps to the midpoint between the listener that ignores the word and the team
+    that talks (the same on every seed, or an error), the fewest and most training seconds at that curve
+    point, the final greedy return (mean, s.e., each seed) and the least and most share of the way."""
     runs = r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
+    rows = ["utd-4x+hard-targets", *(f"utd-4x+hard-targets, seed {k}" for k in range(1, len(runs)))]
+    steps = {r.cell(LEVERS_REPORT, "to midpoint", row)[0] for row in rows}
+    (midpoint,) = only_if(steps, len(steps) == 1, "every seed past the midpoint at the same curve point")
+    finals = [r.cell(LEVERS_REPORT, "final", row)[0] for row in rows]
     return (
-        *steps,
-        *(
-            next(p["train_s"] for p in run["curve"] if p["steps"] == n)
-            for run, n in zip(runs, steps, strict=True)
-        ),
-        *(r.cell(LEVERS_REPORT, "final", row)[0] for row in rows),
-        *(r.cell(LEVERS_REPORT, "share", row)[0] / 100 for row in rows),
+        midpoint,
+        *_range(next(p["train_s"] for p in run["curve"] if p["steps"] == midpoint) for run in runs),
+        *mean_se(finals),
+        *finals,
+        *_range(r.cell(LEVERS_REPORT, "share", row)[0] / 100 for row in rows),
     )
 
 
@@ -1839,14 +1840,14 @@ CLAIMS = [
     *(
         Claim(
             file,
-            "R-MADDPG passes the midpoint at {:,.0f} and {:,.0f} steps (seeds 0 and 1; the peer at {:,.0f}, "
-            "the zoo entry at {:,.0f} to {:,.0f}), after {:.0f} and {:.0f} s of training, and ends at {:.1f} "
-            "and {:.1f} ({:.0%} and {:.0%} of the way)",
+            "R-MADDPG passes the midpoint at {:,.0f} steps on each of 3 seeds (the peer at {:,.0f}, the zoo "
+            "entry at {:,.0f} to {:,.0f}), after {:.0f} to {:.0f} s of training, and ends at {:.1f} ± {:.1f} "
+            "({:.1f}, {:.1f}, {:.1f}; {:.0%}-{:.0%} of the way)",
             lambda r: (
-                *_utd(r)[:2],
+                _utd(r)[0],
                 _peer(r, "steps")[0],
                 *_range(_field("rmaddpg", r, "simple_speaker_listener")[4]),
-                *_utd(r)[2:],
+                *_utd(r)[1:],
             ),
         )
         for file in (README, RESULTS)
