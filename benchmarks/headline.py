@@ -109,12 +109,6 @@ def _field_team(r: "Results", task: str, team: str) -> float:
     return r.json("field/summary.json")[task]["references"][team]
 
 
-def _channel(r: "Results", name: str, seed: str, key: str) -> float:
-    """``field channel``'s ``key`` (``mi_goal_word``, ``at_goal``) of a learner's seed or a scripted team
-    (seed ``scripted``) on simple_reference (benchmarks/results/field/channel.json)."""
-    return r.json("field/channel.json")[name][seed][key]
-
-
 def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
     """The field study's spread and reference numbers by name, in the order of ``keys`` (a name of several
     numbers gives them all): R-MADDPG's ``spread``, and on reference the team-reward learner's ``team`` and
@@ -124,7 +118,7 @@ def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
     own reward, seed 0) and its channel's ``own_mi`` and ``own_at``; the scripted teams' returns."""
     spread, reference = (_field("rmaddpg", r, task) for task in ("simple_spread", "simple_reference"))
     talk, ignore = "say the other's goal", "ignore the channel"
-    channel = r.json("field/channel.json")
+    channel = r.json("field/channel.json")  # `field channel`'s measures per learner's seed or scripted team
     named: dict[str, Numbers] = {
         "spread": (*spread[:2], *spread[2]),
         "spread_shares": (min(spread[3]), max(spread[3])),
@@ -133,10 +127,10 @@ def _spread_and_reference(r: "Results", *keys: str) -> Numbers:
         "own": (reference[0],),
         "ignore": (_field_team(r, "simple_reference", ignore),),
         "talk": (_field_team(r, "simple_reference", talk),),
-        "own_mi": (_channel(r, "rmaddpg", "seed0", "mi_goal_word"),),
-        "talk_mi": (_channel(r, talk, "scripted", "mi_goal_word"),),
-        "own_at": (_channel(r, "rmaddpg", "seed0", "at_goal"),),
-        "ignore_at": (_channel(r, ignore, "scripted", "at_goal"),),
+        "own_mi": (channel["rmaddpg"]["seed0"]["mi_goal_word"],),
+        "talk_mi": (channel[talk]["scripted"]["mi_goal_word"],),
+        "own_at": (channel["rmaddpg"]["seed0"]["at_goal"],),
+        "ignore_at": (channel[ignore]["scripted"]["at_goal"],),
     }
     rows = {}
     for name, learner in (("team", "rmaddpg-team"), ("nstep", "rmaddpg-team-nstep3")):
@@ -186,12 +180,17 @@ def _peer(r: "Results", *keys: str) -> tuple[Any, ...]:
     return tuple(values[key] for key in keys)
 
 
+def _utd_runs(r: "Results") -> list[dict[str, Any]]:
+    """The levers pilot's ``utd-4x+hard-targets`` runs on speaker-listener, by seed."""
+    return r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
+
+
 def _utd(r: "Results") -> Numbers:
     """The levers pilot's ``utd-4x+hard-targets`` runs on speaker-listener, from its report's rows (a row per
     seed) and the runs: the steps to the midpoint between the listener that ignores the word and the team
     that talks (the same on every seed, or an error), the fewest and most training seconds at that curve
     point, the final greedy return (mean, s.e., each seed) and the least and most share of the way."""
-    runs = r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
+    runs = _utd_runs(r)
     rows = ["utd-4x+hard-targets", *(f"utd-4x+hard-targets, seed {k}" for k in range(1, len(runs)))]
     steps = {r.cell(LEVERS_REPORT, "to midpoint", row)[0] for row in rows}
     (midpoint,) = only_if(steps, len(steps) == 1, "every seed past the midpoint at the same curve point")
@@ -1765,7 +1764,7 @@ CLAIMS = [
             _spread_and_reference(
                 r, "nstep", "nstep_shares", "nstep_gain", "nstep_passing", "nstep_mi", "nstep_at"
             ),
-            _spread_and_reference(r, "nstep_gain")[0] > 2 * _spread_and_reference(r, "nstep_gain")[1],
+            (gain := _spread_and_reference(r, "nstep_gain"))[0] > 2 * gain[1],
             "3-step targets above the team reward alone by more than 2 s.e. over seeds",
         ),
     ),
@@ -1860,10 +1859,7 @@ CLAIMS = [
             (
                 talk := _field_team(r, "simple_speaker_listener", "speaker names the goal"),
                 best := max(
-                    p["greedy_return"]
-                    for run in r.runs("comm_levers", "raw/simple_speaker_listener/utd-4x+hard-targets/seed*")
-                    for p in run["curve"]
-                    if p["steps"] <= 504_000
+                    p["greedy_return"] for run in _utd_runs(r) for p in run["curve"] if p["steps"] <= 504_000
                 ),
             ),
             best < talk,
