@@ -1839,9 +1839,9 @@ CLAIMS = [
     *(
         Claim(
             file,
-            "R-MADDPG passes the midpoint at {:,.0f} steps on each of 3 seeds (the peer at {:,.0f}, the zoo "
-            "entry at {:,.0f} to {:,.0f}), after {:.0f} to {:.0f} s of training, and ends at {:.1f} ± {:.1f} "
-            "({:.1f}, {:.1f}, {:.1f}; {:.0%}-{:.0%} of the way)",
+            "R-MADDPG passes the midpoint at {:,.0f} steps on each of 3 seeds (the peer at {:,.0f} on its "
+            "one seed, the zoo entry at {:,.0f} to {:,.0f}), after {:.0f} to {:.0f} s of training, and ends "
+            "at {:.1f} ± {:.1f} ({:.1f}, {:.1f}, {:.1f}; {:.0%}-{:.0%} of the way)",
             lambda r: (
                 _utd(r)[0],
                 _peer(r, "steps")[0],
