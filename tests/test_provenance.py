@@ -142,3 +142,22 @@ def test_the_paper_harness_refuses_a_dirty_checkout_before_a_run_starts(repo, tm
     with pytest.raises(DirtyCheckoutError, match=r"code\.py \(changed\)"):
         training.train_run(spec, QUICK_SETTINGS, tmp_path / "paper")
     assert not (tmp_path / "paper").exists()
+
+
+@pytest.mark.parametrize(("flags", "allowed"), [(["--quick"], True), ([], False)])
+def test_only_a_paper_smoke_run_may_train_from_a_dirty_checkout(repo, tmp_path, monkeypatch, flags, allowed):
+    """A ``--quick`` run publishes nothing (OUT/paper-quick), so it is let through a dirty checkout (and
+    records the diff's hash); a real run is not."""
+    import benchmarks.paper.__main__ as paper_main
+
+    (repo / "code.py").write_text("x = 2\n")
+    given = []
+
+    def stop(runs, settings, root, jobs, ray, gpus, allow_dirty):
+        given.append((root.name, allow_dirty))
+        raise SystemExit
+
+    monkeypatch.setattr(paper_main, "sweep", stop)
+    with pytest.raises(SystemExit):
+        paper_main.main(["observability", "--seeds", "1", "--out", str(tmp_path), *flags])
+    assert given == [("paper-quick" if allowed else "paper", allowed)]

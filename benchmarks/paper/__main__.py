@@ -52,7 +52,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--out", type=Path, default=Path("benchmarks/results"), help="results go to OUT/paper"
     )
     parser.add_argument(
-        "--quick", action="store_true", help="a smoke run of minutes, written to OUT/paper-quick"
+        "--quick",
+        action="store_true",
+        help="a smoke run of minutes, written to OUT/paper-quick (allowed from a checkout with changes)",
     )
     add_sweep_arguments(parser)
     args = parser.parse_args(argv)
@@ -94,7 +96,9 @@ def main(argv: list[str] | None = None) -> None:
     runs = runs_of(experiments, args.seeds)
     if args.experiment in ("examples", "all") and EXAMPLES_CONFIG.run(0) not in runs:
         runs.append(EXAMPLES_CONFIG.run(0))
-    sweep(runs, settings, root, args.jobs, args.ray, args.gpus_per_run, args.allow_dirty)
+    # A smoke run publishes nothing (OUT/paper-quick), so it may run from a checkout with changes; its
+    # results still record the code as COMMIT-dirty with the diff's hash.
+    sweep(runs, settings, root, args.jobs, args.ray, args.gpus_per_run, args.allow_dirty or args.quick)
     # Plotting pulls in matplotlib, which the training workers never need.
     from benchmarks.paper.plots import example_model, plot_examples, report_directory, write_report
 
