@@ -226,3 +226,40 @@ def test_the_reference_channel_tells_the_talking_team_from_the_one_that_ignores_
     assert ignoring["mi_goal_word"] == 0.0 and 0.2 < ignoring["at_goal"] < 0.5
     table = field.channel_lines(tmp_path / "field")
     assert f"| *say the other's goal* | scripted | {talking['mi_goal_word']:.2f} |" in "\n".join(table)
+
+
+class FirstWordOnly:
+    """A speaker-listener team whose speaker names the goal only in step 0, by a code of its own (goal k ->
+    word k + 1 mod 3), and says word 0 after; its listener ignores the channel."""
+
+    def __init__(self) -> None:
+        self.team = REFERENCE_TEAMS["simple_speaker_listener"]["listener ignores the word"]()
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        actions, _ = self.team.predict(observation)
+        step = 0 if state is None or np.all(episode_start) else state + 1
+        goals = np.asarray(observation["speaker_0"]).argmax(-1)
+        words = (goals + 1) % 3 if step == 0 else np.zeros_like(goals)
+        return [{**joint, "speaker_0": int(word)} for joint, word in zip(actions, words)], step
+
+
+def test_the_listener_split_reads_a_speakers_own_first_word_and_remembers_it(tmp_path: Path) -> None:
+    """``field split``: a scripted listener that reads the first word by the speaker's own code and remembers
+    it recovers the talking team's return from a team whose listener ignores a speaker who names the goal in
+    step 0 only, so the whole gap is the listener's; the per-step share of words naming their goal shows the
+    code (every goal apart in step 0, one word after)."""
+    from benchmarks.studies import field
+    from benchmarks.studies.mpe import returns_of
+
+    talking, ignoring = (team() for team in REFERENCE_TEAMS["simple_speaker_listener"].values())
+    found = field.listener_split(FirstWordOnly(), 50)
+    assert found["scripted_listener"] == pytest.approx(
+        returns_of(talking, "simple_speaker_listener", 50).mean()
+    )
+    assert found["learned"] == pytest.approx(returns_of(ignoring, "simple_speaker_listener", 50).mean())
+    assert found["learned"] < found["scripted_listener"] - 5
+    purity = found["word_purity"]
+    assert purity[0] == 1.0 and max(purity[1:]) < 0.6
+    (tmp_path / "split.json").write_text(json.dumps({"rmaddpg": {"seed0": found}}))
+    line = field.split_lines(tmp_path, found["scripted_listener"])[-2]
+    assert line.startswith("| R-MADDPG | seed0 |") and "| 100% |" in line

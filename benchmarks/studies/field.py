@@ -26,6 +26,13 @@ each run is also the measure of whether time per step and memory stay flat over 
 The report adds the field's own learners (:data:`PEERS`), run beside ours by their own code and settings in
 their own virtual environments (``run`` never trains them) and evaluated on the same fixed episodes: EPyMARL's
 MADDPG by :mod:`benchmarks.speed.epymarl_maddpg`, into ``raw/<task>/epymarl-maddpg/seed<k>/``.
+
+Two commands read the trained models (kept on the machine that trained them, not committed) for the report:
+``channel`` (whether simple_reference's words name the goals) and ``split`` (whose is a speaker-listener
+team's gap to the talking team: its listener's steering, or its speaker's words)::
+
+    python -m benchmarks.studies.field channel
+    python -m benchmarks.studies.field split
 """
 
 import json
@@ -50,8 +57,9 @@ from benchmarks.studies.mpe import (
     task_results,
 )
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_multiagent_vec_env
-from sb3_rmaddpg.envs.mpe_scripted import N_MOVES, REFERENCE_SLICES, REFERENCE_TEAMS
+from sb3_rmaddpg.envs.mpe_scripted import N_MOVES, REFERENCE_SLICES, REFERENCE_TEAMS, steer
 from sb3_rmaddpg.envs.rewards import TeamReward
+from sb3_rmaddpg.envs.speaker_listener import LISTENER, LISTENER_SLICES, SPEAKER
 
 STUDY = "field"
 STEPS = 2_000_000
@@ -369,6 +377,113 @@ def channel(args: Any) -> None:
             print(f"{name} {seed}: I(goal; word) {mi:.2f} bits, at goal {at_goal:.2f}")
 
 
+def speaker_code(model: Any, episodes: int) -> np.ndarray:
+    """Counts ``(step, word, goal)`` of ``model``'s speaker, greedy on the first ``episodes`` fixed episodes
+    of speaker-listener: its code, which need not be the scripted one's (word k = landmark k) nor the same
+    in every step (a listener that remembers needs only the first word)."""
+    env = make_env("simple_speaker_listener", episodes, EVAL_SEED_OFFSET)
+    obs, state, starts = env.reset(), None, np.ones(episodes, dtype=bool)
+    counts = np.zeros((25, 3, 3), dtype=int)
+    for step in range(25):
+        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=True)
+        np.add.at(counts[step], ([int(a[SPEAKER]) for a in actions], obs[SPEAKER].argmax(-1)), 1)
+        obs, _, starts, _ = env.step(actions)
+    return counts
+
+
+class FirstWordListener:
+    """A learned speaker-listener team whose listener is scripted: it reads the first word it hears by the
+    learned speaker's first-step code (word -> the landmark it most often names then), remembers that
+    landmark and steers to it as the talking team's listener does (to the centroid before the word
+    arrives). With a first word that names the goal, this team scores the talking team's return."""
+
+    def __init__(self, model: Any, code: np.ndarray) -> None:
+        self.model, self.first_code = model, code[0].argmax(axis=1)
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: tuple[Any, np.ndarray] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[list[dict[str, int]], tuple[Any, np.ndarray]]:
+        listener = np.asarray(observation[LISTENER])
+        model_state, landmark = state if state is not None else (None, np.full(len(listener), -1))
+        actions, model_state = self.model.predict(observation, model_state, episode_start, deterministic)
+        heard = listener[:, LISTENER_SLICES["communication"]]
+        landmark = np.where(np.asarray(episode_start, dtype=bool), -1, landmark)
+        landmark = np.where(
+            (landmark < 0) & (heard.max(axis=1) > 0), self.first_code[heard.argmax(axis=1)], landmark
+        )
+        landmarks = listener[:, LISTENER_SLICES["landmarks"]].reshape(len(listener), -1, 2)
+        named = np.take_along_axis(landmarks, np.maximum(landmark, 0)[:, None, None], axis=1)[:, 0]
+        target = np.where((landmark >= 0)[:, None], named, landmarks.mean(axis=1))
+        moves = steer(target, listener[:, LISTENER_SLICES["velocity"]])
+        return [{**joint, LISTENER: int(move)} for joint, move in zip(actions, moves)], (
+            model_state,
+            landmark,
+        )
+
+
+def listener_split(model: Any, episodes: int) -> dict[str, Any]:
+    """Whose is a learned speaker-listener team's gap to the talking team, on the first ``episodes`` fixed
+    episodes: the team's greedy return, and the same speaker with :class:`FirstWordListener` (what that
+    recovers is the learned listener's steering; what it leaves, the speaker's first word); and per step the
+    share of episodes whose word names its goal by that step's code (1 for a word naming every goal apart).
+    """
+    code = speaker_code(model, episodes)
+    return {
+        "learned": float(returns_of(model, "simple_speaker_listener", episodes).mean()),
+        "scripted_listener": float(
+            returns_of(FirstWordListener(model, code), "simple_speaker_listener", episodes).mean()
+        ),
+        "word_purity": (code.max(axis=2).sum(axis=1) / episodes).tolist(),
+    }
+
+
+def split(args: Any) -> None:
+    """``split``: :func:`listener_split` of every trained speaker-listener model here (models are not
+    committed: this measures the runs trained on this machine) on :data:`EVAL_EPISODES` fixed episodes, into
+    ``split.json``, which the report shows."""
+    out = args.out / STUDY
+    found: dict[str, dict[str, dict[str, Any]]] = {}
+    for learner, (_, _, algorithm, _, _) in LEARNERS.items():
+        for path in sorted((out / "raw" / "simple_speaker_listener" / learner).glob("seed*/model.zip")):
+            stats = listener_split(algorithm.load(path, device="cpu"), EVAL_EPISODES)
+            found.setdefault(learner, {})[path.parent.name] = stats
+            learned, swapped = stats["learned"], stats["scripted_listener"]
+            print(f"{learner} {path.parent.name}: {learned:.2f}, with the scripted listener {swapped:.2f}")
+    write_json(out / "split.json", found)
+
+
+def split_lines(out: Path, informed: float) -> list[str]:
+    """The report's table of ``split.json`` (written by the ``split`` command), if there is one."""
+    path = out / "split.json"
+    if not path.is_file():
+        return []
+    lines = [
+        "Whose is the gap to the talking team (`python -m benchmarks.studies.field split`, greedy, "
+        f"{EVAL_EPISODES} fixed episodes): *scripted listener*, the learned speaker with a scripted listener "
+        "that reads the first word by the speaker's own first-step code, remembers it and steers as the "
+        f"talking team's listener (which scores {informed:.2f}); *words name the goal*, the share of "
+        "episodes whose word names its goal by that step's code, in steps 1 / 2 / 25 (1/3 to 1: a code may "
+        "merge goals once the listener has heard).",
+        "",
+        "| learner | seed | greedy return | scripted listener | listener's share of the gap "
+        "| words name the goal |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, seeds in json.loads(path.read_text()).items():
+        for seed, stats in seeds.items():
+            learned, swapped, purity = stats["learned"], stats["scripted_listener"], stats["word_purity"]
+            share = (swapped - learned) / (informed - learned) if informed != learned else float("nan")
+            lines.append(
+                f"| {ROWS[name][0]} | {seed} | {learned:.2f} | {swapped:.2f} | {share:.0%} | "
+                f"{purity[0]:.2f} / {purity[1]:.2f} / {purity[-1]:.2f} |"
+            )
+    return [*lines, ""]
+
+
 def channel_lines(out: Path) -> list[str]:
     """The report's table of ``channel.json`` (written by the ``channel`` command), if there is one."""
     path = out / "channel.json"
@@ -458,6 +573,8 @@ def report(out: Path) -> None:
         lines += ratio_lines(ratios) + partial_peer_lines(partial)
         if task == "simple_reference":
             lines += channel_lines(out)
+        if task == "simple_speaker_listener":
+            lines += split_lines(out, informed)
         summary[task] = {
             "learners": entries,
             "midpoint_ratios": ratios,
@@ -500,7 +617,7 @@ FIELD = Study(
     list(LEARNERS),
     train,
     report,
-    commands={"channel": channel},
+    commands={"channel": channel, "split": split},
 )
 
 if __name__ == "__main__":
