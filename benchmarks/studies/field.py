@@ -57,7 +57,7 @@ from benchmarks.studies.mpe import (
     task_results,
 )
 from sb3_rmaddpg import RecurrentMADDPG, RecurrentMATD3, make_multiagent_vec_env
-from sb3_rmaddpg.envs.mpe_scripted import N_MOVES, REFERENCE_SLICES, REFERENCE_TEAMS, steer
+from sb3_rmaddpg.envs.mpe_scripted import N_MOVES, REFERENCE_SLICES, REFERENCE_TEAMS, pick, steer
 from sb3_rmaddpg.envs.rewards import TeamReward
 from sb3_rmaddpg.envs.speaker_listener import LISTENER, LISTENER_SLICES, SPEAKER
 
@@ -416,13 +416,12 @@ class FirstWordListener:
             (landmark < 0) & (heard.max(axis=1) > 0), self.first_code[heard.argmax(axis=1)], landmark
         )
         landmarks = listener[:, LISTENER_SLICES["landmarks"]].reshape(len(listener), -1, 2)
-        named = np.take_along_axis(landmarks, np.maximum(landmark, 0)[:, None, None], axis=1)[:, 0]
-        target = np.where((landmark >= 0)[:, None], named, landmarks.mean(axis=1))
-        moves = steer(target, listener[:, LISTENER_SLICES["velocity"]])
-        return [{**joint, LISTENER: int(move)} for joint, move in zip(actions, moves)], (
-            model_state,
-            landmark,
+        target = np.where(
+            (landmark >= 0)[:, None], pick(landmarks, np.maximum(landmark, 0)), landmarks.mean(1)
         )
+        moves = steer(target, listener[:, LISTENER_SLICES["velocity"]])
+        state = (model_state, landmark)
+        return [{**joint, LISTENER: int(move)} for joint, move in zip(actions, moves)], state
 
 
 def listener_split(model: Any, episodes: int) -> dict[str, Any]:

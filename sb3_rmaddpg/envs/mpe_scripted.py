@@ -56,7 +56,7 @@ def geometric_median(points: np.ndarray) -> np.ndarray:
     return median
 
 
-def _pick(landmarks: np.ndarray, index: np.ndarray) -> np.ndarray:
+def pick(landmarks: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``landmarks[..., index, :]`` per leading index: ``(..., n, 2)`` and ``(...)`` -> ``(..., 2)``."""
     return np.take_along_axis(landmarks, index[..., None, None], axis=-2)[..., 0, :]
 
@@ -100,7 +100,7 @@ class SpeakerNamesGoal(MpeTeam):
 
     def target(self, landmarks: np.ndarray, heard: np.ndarray) -> np.ndarray:
         """Where the listener heads: the named landmark, the centroid while no word was heard."""
-        named = _pick(landmarks, heard.argmax(axis=1))
+        named = pick(landmarks, heard.argmax(axis=1))
         return np.where(heard.max(axis=1, keepdims=True) > 0, named, landmarks.mean(axis=1))
 
 
@@ -122,7 +122,7 @@ class SpreadTeam(MpeTeam):
         obs = np.stack(list(observation.values()), axis=1)  # (n_envs, n_agents, obs_dim)
         n_agents = obs.shape[1]
         landmarks = obs[..., 4 : 4 + 2 * n_agents].reshape(*obs.shape[:2], n_agents, 2)
-        moves = steer(_pick(landmarks, self.choose(obs)), obs[..., 0:2])
+        moves = steer(pick(landmarks, self.choose(obs)), obs[..., 0:2])
         return dict(zip(observation, moves.T))
 
     def choose(self, obs: np.ndarray) -> np.ndarray:
@@ -187,7 +187,7 @@ class SayOthersGoal(MpeTeam):
 
     def target(self, landmarks: np.ndarray, heard: np.ndarray) -> np.ndarray:
         """Where the agent heads: the landmark heard, the geometric median while no word was heard."""
-        named = _pick(landmarks, heard.argmax(axis=1))
+        named = pick(landmarks, heard.argmax(axis=1))
         return np.where(heard.max(axis=1, keepdims=True) > 0, named, geometric_median(landmarks))
 
 
