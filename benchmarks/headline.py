@@ -204,6 +204,47 @@ def _utd(r: "Results") -> Numbers:
     )
 
 
+def _zoo_talk(r: "Results", *keys: str) -> Numbers:
+    """The field study's ``rmaddpg-utd4`` row on speaker-listener (the zoo's entry), by ``keys``: ``final``
+    (mean, s.e., each seed), ``shares`` (least, most), ``midpoint`` (the fewest and most steps to it: every
+    seed passes it, or an error), ``seconds`` (the least and most training seconds to it), ``train_s`` (its
+    median training seconds, then the 0.01-rate learner's), ``ratio`` (its time to the midpoint over the
+    peer's, in steps and training seconds), ``at_goal_300k`` (the least share of listeners ending at the
+    goal at the curve point of 302,400 steps) and ``best_504k`` (the best curve point by 504,000 steps)."""
+    task = r.json("field/summary.json")["simple_speaker_listener"]
+    row = _field("rmaddpg-utd4", r)
+    runs = r.runs("field", "raw/simple_speaker_listener/rmaddpg-utd4/seed*")
+    ratio = task["midpoint_ratios"]["rmaddpg-utd4/epymarl-maddpg"]
+    named: dict[str, Numbers] = {
+        "final": (*row[:2], *row[2]),
+        "shares": _range(row[3]),
+        "midpoint": only_if(_range(row[4]), None not in row[4], "every seed past the midpoint"),
+        "seconds": _range(row[5]),
+        "train_s": tuple(
+            float(np.median(task["learners"][k]["train_s"])) for k in ("rmaddpg-utd4", "rmaddpg")
+        ),
+        "ratio": (ratio["steps_to_midpoint"], ratio["train_s_to_midpoint"]),
+        "at_goal_300k": (min(p["at_goal"] for run in runs for p in run["curve"] if p["steps"] == 302_400),),
+        "best_504k": (
+            max(p["greedy_return"] for run in runs for p in run["curve"] if p["steps"] <= 504_000),
+        ),
+    }
+    return tuple(number for key in keys for number in named[key])
+
+
+def _split(r: "Results", learner: str = "rmaddpg-utd4") -> Numbers:
+    """``field split`` on ``learner``'s speaker-listener models: the talking team's return, then the least
+    and most gap to it of the learned teams; only if the learned speaker with the scripted listener scores
+    the talking team on every seed (to 0.01), which puts the whole gap on the learned listener."""
+    talk = _field_team(r, "simple_speaker_listener", "speaker names the goal")
+    seeds = r.json("field/split.json")[learner].values()
+    swapped_all = all(abs(s["scripted_listener"] - talk) < 0.01 for s in seeds)
+    gaps = only_if(
+        [talk - s["learned"] for s in seeds], swapped_all, "the scripted listener at the talking team's level"
+    )
+    return (talk, *_range(gaps))
+
+
 def _gridworlds(r: "Results") -> tuple[float, ...]:
     """The grid-world study's one-seed rows: LBF's R-MADDPG (team return, EPyMARL's units, times the greedy
     forager), the greedy forager, LBF's MADDPG, RWARE's MADDPG and RWARE's random team."""
@@ -1835,36 +1876,57 @@ CLAIMS = [
             "every kill leaving a usable checkpoint and bit-identical final weights",
         ),
     ),
-    # README.md's levers pilot, from benchmarks/results/comm_levers/results.md.
+    # The levers pilot's update-rate runs (benchmarks/results/comm_levers/results.md).
+    Claim(
+        RESULTS,
+        "R-MADDPG passes the midpoint at {:,.0f} steps on each of 3 seeds (the peer at {:,.0f} on its one "
+        "seed, hard targets at 0.01 updates per step at {:,.0f} to {:,.0f}), after {:.0f} to {:.0f} s of "
+        "training, and ends at {:.1f} ± {:.1f} ({:.1f}, {:.1f}, {:.1f}; {:.0%}-{:.0%} of the way)",
+        lambda r: (
+            _utd(r)[0],
+            _peer(r, "steps")[0],
+            *_range(_field("rmaddpg", r, "simple_speaker_listener")[4]),
+            *_utd(r)[1:],
+        ),
+    ),
+    # The zoo's speaker-listener entry in the field study (benchmarks/results/field/summary.json, split.json).
     *(
         Claim(
             file,
-            "R-MADDPG passes the midpoint at {:,.0f} steps on each of 3 seeds (the peer at {:,.0f} on its "
-            "one seed, the zoo entry at {:,.0f} to {:,.0f}), after {:.0f} to {:.0f} s of training, and ends "
-            "at {:.1f} ± {:.1f} ({:.1f}, {:.1f}, {:.1f}; {:.0%}-{:.0%} of the way)",
-            lambda r: (
-                _utd(r)[0],
-                _peer(r, "steps")[0],
-                *_range(_field("rmaddpg", r, "simple_speaker_listener")[4]),
-                *_utd(r)[1:],
-            ),
+            "R-MADDPG ends at {:.1f} ± {:.1f} over 4 seeds ({:.1f}, {:.1f}, {:.1f}, {:.1f}), {:.0%}-{:.0%} "
+            "of the way from the listener that ignores the word to the team that talks, past their midpoint "
+            "at {:,.0f} to {:,.0f} steps, after {:.0f} to {:.0f} s of training: its time to the midpoint "
+            "over the peer's is {:.2f} in steps and {:.2f} in training seconds",
+            lambda r: _zoo_talk(r, "final", "shares", "midpoint", "seconds", "ratio"),
         )
         for file in (README, RESULTS)
     ),
     Claim(
         README,
-        "It does not reach the team that talks ({:.1f}) within 500,000 steps: its best curve point by "
-        "504,000 is {:.1f} (100 fixed episodes)",
+        "Four times the updates cost {:,.0f} s of training per run against {:,.0f} s. It does not reach the "
+        "team that talks ({:.1f}) within 500,000 steps: its best curve point by 504,000 is {:.1f} (100 fixed "
+        "episodes). The word is there by then (at 302,400 steps every seed's listener ends at the goal in "
+        "at least {:.0%} of the episodes)",
         lambda r: only_if(
             (
+                *_zoo_talk(r, "train_s"),
                 talk := _field_team(r, "simple_speaker_listener", "speaker names the goal"),
-                best := max(
-                    p["greedy_return"] for run in _utd_runs(r) for p in run["curve"] if p["steps"] <= 504_000
-                ),
+                best := _zoo_talk(r, "best_504k")[0],
+                *_zoo_talk(r, "at_goal_300k"),
             ),
             best < talk,
             "every curve point by 504,000 steps below the team that talks",
         ),
+    ),
+    *(
+        Claim(
+            file,
+            "brings every seed's team to the talking team's return, {:.2f} (`python -m "
+            "benchmarks.studies.field split`), so the whole gap left, {:.2f} to {:.2f}, is the learned "
+            "listener's",
+            _split,
+        )
+        for file in (README, RESULTS)
     ),
     Claim(
         README,

@@ -583,7 +583,7 @@ def test_the_mpe2_entries_load_and_run_a_few_steps(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("algo", "env_id", "learner"),
     [
-        ("rmaddpg", "mpe2.simple_speaker_listener_v4", "rmaddpg"),
+        ("rmaddpg", "mpe2.simple_speaker_listener_v4", "rmaddpg-utd4"),
         ("rmaddpg", "mpe2.simple_spread_v4", "rmaddpg"),
         ("rmaddpg", "mpe2.simple_reference_v3", "rmaddpg-team"),
         ("rmatd3", "mpe2.simple_reference_v3", "rmaddpg-team-nstep3"),

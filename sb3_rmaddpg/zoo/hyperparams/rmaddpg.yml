@@ -24,24 +24,26 @@ sb3_rmaddpg/SimultaneousArrival-v0:
   sequence_length: 25
 
 # mpe2's speaker-listener as shipped (25 steps, discrete): the MPE study's settings (16 envs, batches of 32
-# episodes, 16 updates per 100 steps of each env, lr 0.001) with EPyMARL's hard target updates (the targets
-# copied every 50 updates, EPyMARL's 200 episodes), the lever that brought communication forward most in the
-# levers pilot. The field study's 2,000,000 steps at these settings (benchmarks/results/field/results.md, 4
-# seeds): every seed 88-95% of the way from the listener that ignores the word to the scripted team that
-# talks, past their midpoint by 604,800-907,200 steps.
+# episodes, lr 0.001) at EPyMARL's update rate, 0.04 updates per env step (64 per rollout of 100 steps of
+# each env), with hard target copies every 200 updates (5,000 env steps, EPyMARL's 200 episodes). The field
+# study at 2,000,000 steps (benchmarks/results/field/results.md, learner rmaddpg-utd4, 4 seeds): -8.0 +- 0.1,
+# 95%-98% of the way from the listener that ignores the word to the scripted team that talks, past their
+# midpoint at 201,600-302,400 steps (EPyMARL's MADDPG: 500,000); about an hour on one core, 2.5x the
+# 0.01-rate settings of the spread entry below, which talk too but later (604,800-907,200 steps).
 mpe2.simple_speaker_listener_v4:
   n_timesteps: 2000000
   policy: LstmPolicy
   n_envs: 16
   batch_size: 32
   learning_starts: 3200
-  gradient_steps: 16
+  gradient_steps: 64
   learning_rate: 0.001
   tau: 1.0
-  target_update_interval: 50
+  target_update_interval: 200
 
-# mpe2's spread as shipped (3 agents, 25 steps, discrete): speaker-listener's settings above. The field study at
-# 2,000,000 steps (benchmarks/results/field/results.md, 4 seeds): -11.7 +- 0.2, every seed above the scripted
+# mpe2's spread as shipped (3 agents, 25 steps, discrete): the MPE study's settings with hard target copies
+# every 50 updates (16 updates per rollout, 0.01 per env step). The field study at 2,000,000 steps
+# (benchmarks/results/field/results.md, learner rmaddpg, 4 seeds): -11.7 +- 0.2, every seed above the scripted
 # team whose agents each head for their nearest landmark (-16.1), about half-way to the team on distinct
 # landmarks (-7.8), still rising.
 mpe2.simple_spread_v4:
