@@ -415,6 +415,11 @@ class Results:
             [self.json(f"speed/spread/{runner}_seed{seed}.json")["eval_return"] for seed in range(3)]
         )
 
+    def like_for_like_runs(self, runner: str) -> int:
+        """How many of ``benchmarks.speed spread``'s like-for-like runs of ``runner`` are committed (one JSON
+        per settings and seed, ``<runner>_<settings>_seed<k>.json``)."""
+        return len(list((self.results / "speed" / "spread").glob(f"{runner}_*_seed*.json")))
+
     # The paper reproduction (authors' reward, unless a method says otherwise).
 
     def paper(self, tag: str, config: str) -> list[dict[str, Any]]:
@@ -1874,6 +1879,17 @@ CLAIMS = [
             r.json("faults/kills_50.json")["no_usable_checkpoint"] == 0
             and r.json("faults/kills_50.json")["bit_identical"],
             "every kill leaving a usable checkpoint and bit-identical final weights",
+        ),
+    ),
+    # The like-for-like AgileRL comparison's runs so far (benchmarks/results/speed/spread/).
+    Claim(
+        README,
+        "our side's {:d} runs are in (`benchmarks/results/speed/spread/ours_*_seed*.json`), {:d} of "
+        "AgileRL's {:d}",
+        lambda r: (
+            r.like_for_like_runs("ours"),
+            r.like_for_like_runs("agilerl"),
+            r.like_for_like_runs("ours"),
         ),
     ),
     # The levers pilot's update-rate runs (benchmarks/results/comm_levers/results.md).
