@@ -36,6 +36,7 @@ team's gap to the talking team: its listener's steering, or its speaker's words)
 """
 
 import json
+from collections.abc import Iterator
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -358,6 +359,14 @@ def reference_channel(model: Any, episodes: int) -> dict[str, float]:
     }
 
 
+def trained_models(out: Path, task: str) -> Iterator[tuple[str, str, RecurrentMATD3]]:
+    """``(learner, seed directory, model)`` of every trained model of ``task`` under ``out/raw`` (models are
+    not committed: the runs trained on this machine), learners in :data:`LEARNERS`' order."""
+    for learner, (_, _, algorithm, _, _) in LEARNERS.items():
+        for path in sorted((out / "raw" / task / learner).glob("seed*/model.zip")):
+            yield learner, path.parent.name, algorithm.load(path, device="cpu")
+
+
 def channel(args: Any) -> None:
     """``channel``: :func:`reference_channel` of every trained simple_reference model here (models are not
     committed: this measures the runs trained on this machine) on :data:`CURVE_EPISODES` fixed episodes, and
@@ -366,10 +375,8 @@ def channel(args: Any) -> None:
     found: dict[str, dict[str, dict[str, float]]] = {}
     for name, team in REFERENCE_TEAMS["simple_reference"].items():
         found[name] = {"scripted": reference_channel(team(), CURVE_EPISODES)}
-    for learner, (_, _, algorithm, _, _) in LEARNERS.items():
-        for path in sorted((out / "raw" / "simple_reference" / learner).glob("seed*/model.zip")):
-            model = algorithm.load(path, device="cpu")
-            found.setdefault(learner, {})[path.parent.name] = reference_channel(model, CURVE_EPISODES)
+    for learner, seed, model in trained_models(out, "simple_reference"):
+        found.setdefault(learner, {})[seed] = reference_channel(model, CURVE_EPISODES)
     write_json(out / "channel.json", found)
     for name, seeds in found.items():
         for seed, stats in seeds.items():
@@ -446,12 +453,10 @@ def split(args: Any) -> None:
     ``split.json``, which the report shows."""
     out = args.out / STUDY
     found: dict[str, dict[str, dict[str, Any]]] = {}
-    for learner, (_, _, algorithm, _, _) in LEARNERS.items():
-        for path in sorted((out / "raw" / "simple_speaker_listener" / learner).glob("seed*/model.zip")):
-            stats = listener_split(algorithm.load(path, device="cpu"), EVAL_EPISODES)
-            found.setdefault(learner, {})[path.parent.name] = stats
-            learned, swapped = stats["learned"], stats["scripted_listener"]
-            print(f"{learner} {path.parent.name}: {learned:.2f}, with the scripted listener {swapped:.2f}")
+    for learner, seed, model in trained_models(out, "simple_speaker_listener"):
+        found.setdefault(learner, {})[seed] = stats = listener_split(model, EVAL_EPISODES)
+        learned, swapped = stats["learned"], stats["scripted_listener"]
+        print(f"{learner} {seed}: {learned:.2f}, with the scripted listener {swapped:.2f}")
     write_json(out / "split.json", found)
 
 
