@@ -69,6 +69,16 @@ LEVERS: dict[str, dict[str, Any]] = {
     # the field study's setting at EPyMARL's update-to-data ratio (0.04 updates per step), its target copies
     # still every 5,000 steps (200 updates here)
     "utd-4x+hard-targets": {"gradient_steps": 64, "tau": 1.0, "target_update_interval": 200},
+    # the zoo's entry (the line above) with 3-step targets: past the midpoint by 200,000 steps, its listener
+    # still steers short of the talking team's (benchmarks.studies.field split), and n-step targets carry
+    # each step's reward back faster
+    "utd-4x+hard-targets+nstep-3": {
+        "gradient_steps": 64,
+        "tau": 1.0,
+        "target_update_interval": 200,
+        "n_steps": 3,
+        **AS_MADDPG,
+    },
     "batch-128": {"batch_size": 128},
     "tau-0.05": {"tau": 0.05},
     "actor-reg-0.1": {"actor_regularization": 0.1},
