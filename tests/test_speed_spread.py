@@ -136,10 +136,31 @@ def test_the_report_compares_the_sides_within_each_setting_and_mode_and_reads_th
     assert comparison["sides"]["agilerl/own"]["wall_h"] == pytest.approx(600 / 3600)
     table = workloads.comparison_table(comparison)
     assert "| own | greedy | -16.0 ± 0.6 (median -16.0) | -22.0 ± 2.0 (median -22.0) | +6.0 ± 2.1 |" in table
-    assert "| ours | own | 3 | 300,000 | 10.0 | n_envs=8 |" in table
-    assert "| agilerl | own | 2 | 300,000 | 10.0 | n_envs=8, learn_step=5 |" in table
+    assert "| ours | own | 3 | 300,000 | 10.0 | none | n_envs=8 |" in table
+    assert "| agilerl | own | 2 | 300,000 | 10.0 | none | n_envs=8, learn_step=5 |" in table
     previous = workloads.collect_returns(tmp_path)  # the old comparison only, as before
     assert previous["runs"] == {"ours": [old]} and previous["summary"]["ours"]["eval_return"] == -14.5
+
+
+def test_the_report_names_the_seeds_whose_policy_scores_a_reference_teams_return_on_every_episode(tmp_path):
+    """A run whose greedy returns are the action-0 team's on every fixed episode is a policy that never
+    moves; one differing on a single episode is not; the reference teams' means are over the runs'
+    episodes."""
+    still, nearest = np.array([-26.0, -20.0, -30.0, -1.0]), np.array([-16.0, -14.0, -18.0, -2.0])
+    episodes = {0: still[:3], 1: still[:3] + np.array([0.0, 0.0, 0.5]), 2: nearest[:3]}
+    for seed, returns in episodes.items():
+        record = fake_record("agilerl", "own", seed, float(returns.mean()), float(returns.mean()))
+        record["greedy_returns"] = returns.tolist()
+        workloads.write_report(workloads.comparison_path(tmp_path, "agilerl", "own", seed), record)
+    teams = {"action-0 team": still.astype(np.float32), "nearest landmark": nearest.astype(np.float32)}
+    comparison = workloads.collect_comparison(tmp_path, teams)
+    collapsed = comparison["sides"]["agilerl/own"]["at_reference"]
+    assert collapsed == {"action-0 team": [0], "nearest landmark": [2]}
+    assert comparison["references"]["action-0 team"]["mean"] == pytest.approx(-76 / 3)
+    table = workloads.comparison_table(comparison)
+    assert "| 0 (action-0 team); 2 (nearest landmark) |" in table
+    assert "Reference teams on the same episodes (± over episodes): action-0 team -25.3 ± 2.9" in table
+    assert workloads.collect_comparison(tmp_path)["sides"]["agilerl/own"]["at_reference"] == {}
 
 
 def test_the_committed_old_comparison_still_reads():

@@ -10,8 +10,10 @@ are on each side.
 Each (runner, settings, seed) is written to ``<output>/<runner>_<settings>_seed<seed>.json`` (beside the
 report, in a folder of its name) as it ends and skipped when there, so the long run resumes where it stopped;
 the report (JSON, and a markdown table beside it) collects the finished runs: per settings and eval mode each
-side's mean ± standard error and median over seeds, and ours - AgileRL. Run one runner at a time beside other
-work with ``--set runners=['agilerl']``; AgileRL needs its own venv (``AGILERL_PYTHON``). The folder's
+side's mean ± standard error and median over seeds, and ours - AgileRL; beside them the MPE study's reference
+teams on the same episodes, and the seeds whose policy scores exactly one of them on every episode. Run one
+runner at a time beside other work with ``--set runners=['agilerl']``; AgileRL needs its own venv
+(``AGILERL_PYTHON``). The folder's
 ``<runner>_seed<seed>.json`` are the OLD comparison (not like for like: ours sampled, AgileRL in its
 evaluation mode, 20 episodes), kept and reported apart as ``old_comparison``.
 """
@@ -19,8 +21,9 @@ evaluation mode, 20 episodes), kept and reported apart as ``old_comparison``.
 from collections.abc import Iterator
 from typing import Any
 
-from benchmarks.speed.harness import Run
+from benchmarks.speed.harness import RESULTS, Run
 from benchmarks.speed.workloads import collect_comparison, collect_returns, comparison_table, run_returns
+from benchmarks.studies.mpe import reference_returns
 
 SETTINGS = {
     "runners": ["ours", "agilerl"],
@@ -36,7 +39,7 @@ def measure(run: Run) -> Iterator[tuple[str, Any]]:
     s = run.settings
     directory = run.output.with_suffix("")
     run_returns(directory, s["runners"], s["settings"], s["seeds"], s["steps"], s["eval_episodes"])
-    comparison = collect_comparison(directory)
+    comparison = collect_comparison(directory, reference_returns("simple_spread", RESULTS.parent))
     run.output.with_suffix(".md").parent.mkdir(parents=True, exist_ok=True)
     run.output.with_suffix(".md").write_text(comparison_table(comparison))
     yield "comparison", comparison

@@ -545,11 +545,16 @@ def seed_statistics(values: list[float]) -> dict[str, float]:
     return {"mean": mean, "se": error, "median": float(np.median(values))}
 
 
-def collect_comparison(directory: Path) -> dict[str, Any]:
+def collect_comparison(directory: Path, references: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
     """The like-for-like runs in ``directory`` (files with ``settings``; the old comparison's are left to
     :func:`collect_returns`): per settings, eval mode and runner the per-seed mean returns and their mean ±
     standard error and median over seeds, with ours - AgileRL (± the standard error of the difference of
-    independent seeds); per runner and settings the steps, the hours a run took and the hyperparameters."""
+    independent seeds); per runner and settings the steps, the hours a run took and the hyperparameters.
+
+    ``references`` (team -> its returns on the fixed episodes, in episode order: the MPE study's scripted,
+    random and action-0 teams) gives their mean ± standard error on the runs' episodes, and per runner and
+    settings the seeds whose greedy policy scores exactly a reference team's return on every episode (a
+    policy that has collapsed to that team, e.g. one that never moves), which a mean over seeds hides."""
     runs: dict[tuple[str, str], list[Record]] = defaultdict(list)
     for path in sorted(directory.glob("*_seed*.json")):
         record = json.loads(path.read_text())
@@ -584,10 +589,31 @@ def collect_comparison(directory: Path) -> dict[str, Any]:
             "train_return": seed_statistics([r["train_return"] for r in records]),
             "wall_h": float(np.mean([r["wall_s"] for r in records])) / 3600,
             "hyperparameters": records[0]["hyperparameters"],
+            "at_reference": {
+                team: seeds
+                for team, returns in (references or {}).items()
+                if (seeds := [r["seed"] for r in records if plays_exactly(r.get("greedy_returns"), returns)])
+            },
         }
         for (runner, name), records in sorted(runs.items())
     }
-    return {"cells": cells, "sides": sides}
+    episodes = {len(r.get("greedy_returns", ())) for records in runs.values() for r in records}
+    teams = {
+        team: dict(zip(("mean", "se"), mean_and_error(returns[: max(episodes)]), strict=True))
+        for team, returns in (references or {}).items()
+        if len(episodes) == 1 and min(episodes) > 0
+    }
+    return {"cells": cells, "sides": sides, "references": teams}
+
+
+def plays_exactly(returns: list[float] | None, reference: np.ndarray) -> bool:
+    """Whether a run's per-episode greedy returns are ``reference``'s on the same episodes (to the float32
+    precision the references are cached in)."""
+    if not returns:
+        return False
+    returns = np.asarray(returns, dtype=float)
+    matched = reference[: len(returns)]
+    return len(matched) == len(returns) and np.allclose(returns, matched, rtol=0, atol=1e-4)
 
 
 def comparison_table(comparison: dict[str, Any]) -> str:
@@ -614,10 +640,13 @@ def comparison_table(comparison: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {mode} | {cell(entry.get('ours'))} | {cell(entry.get('agilerl'))} | {gap} |"
         )
+    if teams := comparison.get("references"):
+        listed = ", ".join(f"{team} {entry['mean']:.1f} ± {entry['se']:.1f}" for team, entry in teams.items())
+        lines += ["", f"Reference teams on the same episodes (± over episodes): {listed}."]
     lines += [
         "",
-        "| side | settings | seeds | steps | minutes a run | hyperparameters |",
-        "|---|---|---|---|---|---|",
+        "| side | settings | seeds | steps | minutes a run | seeds at a reference team | hyperparameters |",
+        "|---|---|---|---|---|---|---|",
     ]
     for key, side in comparison["sides"].items():
         runner, name = key.split("/")
@@ -625,8 +654,12 @@ def comparison_table(comparison: dict[str, Any]) -> str:
         values = given | given.get("recurrent_maddpg", {}) | given.get("maddpg", {})
         shown = ", ".join(f"{k}={json.dumps(values[k])}" for k in TABLE_KEYS[runner] if k in values)
         steps = ", ".join(f"{s:,}" for s in side["steps"])
+        collapsed = "; ".join(
+            f"{', '.join(map(str, seeds))} ({team})" for team, seeds in side.get("at_reference", {}).items()
+        )
         lines.append(
-            f"| {runner} | {name} | {len(side['seeds'])} | {steps} | {60 * side['wall_h']:.1f} | {shown} |"
+            f"| {runner} | {name} | {len(side['seeds'])} | {steps} | {60 * side['wall_h']:.1f} | "
+            f"{collapsed or 'none'} | {shown} |"
         )
     return "\n".join(lines) + "\n"
 
