@@ -104,6 +104,53 @@ def _field(learner: str, r: "Results", task: str = "simple_speaker_listener") ->
     return tuple(entry[key] for key in keys)
 
 
+#: The like-for-like spread comparison's (side, settings) pairs.
+LIKE_FOR_LIKE = [(side, name) for side in ("ours", "agilerl") for name in ("own", "shared")]
+
+
+def _like_for_like(r: "Results", settings: str) -> Numbers:
+    """The spread comparison at ``settings``, greedy: ours and AgileRL's mean ± s.e. over seeds, and ours -
+    AgileRL ± the s.e. of the difference of independent seeds."""
+    ours, theirs = (r.like_for_like(side, settings, "greedy") for side in ("ours", "agilerl"))
+    return (*mean_se(ours), *mean_se(theirs), *versus(ours, theirs))
+
+
+def _collapsed(r: "Results", side: str, settings: str) -> dict[str, list[int]]:
+    """Reference team -> the seeds of ``side`` at ``settings`` whose greedy policy scores exactly that team's
+    return on every fixed episode (the spread report's ``at_reference``)."""
+    return r.json("speed/spread.json")["comparison"]["sides"][f"{side}/{settings}"]["at_reference"]
+
+
+def _never_moving(r: "Results") -> Numbers:
+    """How many of AgileRL's spread comparison runs (both settings) score the action-0 team's return on every
+    episode, of how many."""
+    names = ("own", "shared")
+    still = sum(len(_collapsed(r, "agilerl", name).get("action-0 team", [])) for name in names)
+    return still, sum(len(r.like_for_like("agilerl", name, "greedy")) for name in names)
+
+
+def _unbeaten_nearest(r: "Results") -> Numbers:
+    """The nearest-landmark team's mean ± s.e. on the spread comparison's episodes, where no run of either
+    side is above it by two s.e."""
+    mean, se = _spread_reference(r, "nearest landmark")
+    best = max(max(r.like_for_like(side, name, "greedy")) for side, name in LIKE_FOR_LIKE)
+    return only_if(mean, best - mean < 2 * se, "no run above the nearest-landmark team by two s.e."), se
+
+
+def _sampled_gap(r: "Results") -> float:
+    """The largest difference between a side's greedy and sampled mean over seeds in the spread comparison."""
+    return max(
+        abs(r.like_for_like(side, name, "greedy").mean() - r.like_for_like(side, name, "sampled").mean())
+        for side, name in LIKE_FOR_LIKE
+    )
+
+
+def _spread_reference(r: "Results", team: str) -> Numbers:
+    """A reference team's mean ± s.e. over the spread comparison's episodes."""
+    entry = r.json("speed/spread.json")["comparison"]["references"][team]
+    return entry["mean"], entry["se"]
+
+
 def _field_team(r: "Results", task: str, team: str) -> float:
     """A scripted team's mean return on ``task`` in the field report's summary."""
     return r.json("field/summary.json")[task]["references"][team]
@@ -409,16 +456,12 @@ class Results:
             )
         )
 
-    def agilerl(self, runner: str) -> np.ndarray:
-        """``benchmarks.speed spread``'s evaluation return per seed of ``runner``: ``ours`` or ``agilerl``."""
-        return np.array(
-            [self.json(f"speed/spread/{runner}_seed{seed}.json")["eval_return"] for seed in range(3)]
-        )
-
-    def like_for_like_runs(self, runner: str) -> int:
-        """How many of ``benchmarks.speed spread``'s like-for-like runs of ``runner`` are committed (one JSON
-        per settings and seed, ``<runner>_<settings>_seed<k>.json``)."""
-        return len(list((self.results / "speed" / "spread").glob(f"{runner}_*_seed*.json")))
+    def like_for_like(self, runner: str, settings: str, mode: str) -> np.ndarray:
+        """Per seed, the like-for-like comparison's mean team return of ``runner`` at ``settings`` (``own`` or
+        ``shared``) evaluated in ``mode`` (``greedy`` or ``sampled``), in seed order."""
+        paths = (self.results / "speed" / "spread").glob(f"{runner}_{settings}_seed*.json")
+        records = sorted((self.json(f"speed/spread/{path.name}") for path in paths), key=lambda r: r["seed"])
+        return np.array([record[f"{mode}_return"] for record in records])
 
     # The paper reproduction (authors' reward, unless a method says otherwise).
 
@@ -1291,8 +1334,49 @@ CLAIMS = [
     Claim(README, "every run is above random by {:,} steps", lambda r: (r.mpe_all_above(["random team"]),)),
     Claim(
         README,
-        "AgileRL's MADDPG scores {:.1f} (median of {:d} seeds) against ours {:.1f}",
-        lambda r: (np.median(r.agilerl("agilerl")), len(r.agilerl("agilerl")), np.median(r.agilerl("ours"))),
+        "300,000 steps, {:d} seeds a side, every policy greedy and sampled on the same {:d} fixed episodes",
+        lambda r: (
+            only_if(
+                len(r.like_for_like("agilerl", "own", "greedy")),
+                len({len(r.like_for_like(side, name, "greedy")) for side, name in LIKE_FOR_LIKE}) == 1,
+                "as many seeds on every side and settings",
+            ),
+            r.json("speed/spread.json")["settings"]["eval_episodes"],
+        ),
+    ),
+    Claim(
+        README,
+        "ours {:.1f} ± {:.1f} against {:.1f} ± {:.1f} greedy ({:+.1f} ± {:.1f} over seeds); both at one "
+        "shared setting (one env, batches of 1,024 transitions, lr 0.01) {:.1f} ± {:.1f} against {:.1f} ± "
+        "{:.1f} ({:+.1f} ± {:.1f}); sampled is within {:.1f} of greedy on both sides",
+        lambda r: (
+            *_like_for_like(r, "own"),
+            *_like_for_like(r, "shared"),
+            _sampled_gap(r),
+        ),
+    ),
+    Claim(
+        README,
+        "{:d} of AgileRL's {:d} policies never move (their return is the action-0 team's, {:.1f}, on every "
+        "one of the {:d} episodes) and one ends at {:.1f}; none of ours plays a reference team. At 300,000 "
+        "steps no run is above the nearest-landmark team ({:.1f} ± {:.1f} on these episodes; by two s.e.): "
+        "our spread curve is still rising there (the field study's R-MADDPG: {:.1f} at 300,000 steps, "
+        "{:.1f} at 2,000,000)",
+        lambda r: (
+            *_never_moving(r),
+            _spread_reference(r, "action-0 team")[0],
+            r.json("speed/spread.json")["settings"]["eval_episodes"],
+            only_if(
+                min(min(r.like_for_like("agilerl", name, "greedy")) for name in ("own", "shared")),
+                not any(_collapsed(r, "ours", name) for name in ("own", "shared")),
+                "no run of ours at a reference team",
+            ),
+            *_unbeaten_nearest(r),
+            np.mean(
+                r.json("field/summary.json")["simple_spread"]["learners"]["rmaddpg"]["curve_at"]["300000"]
+            ),
+            _field("rmaddpg", r, "simple_spread")[0],
+        ),
     ),
     # benchmarks/results/README.md.
     Claim(
@@ -1351,8 +1435,20 @@ CLAIMS = [
     ),
     Claim(
         RESULTS,
-        "spread at that setting: ours {:.1f}, AgileRL's MADDPG {:.1f} (medians of {:d} seeds)",
-        lambda r: (np.median(r.agilerl("ours")), np.median(r.agilerl("agilerl")), len(r.agilerl("agilerl"))),
+        "at each library's own settings ours {:.1f} ± {:.1f}, AgileRL's MADDPG {:.1f} ± {:.1f} ({:+.1f} ± "
+        "{:.1f}); both at one shared setting {:.1f} ± {:.1f} against {:.1f} ± {:.1f} ({:+.1f} ± {:.1f})",
+        lambda r: (*_like_for_like(r, "own"), *_like_for_like(r, "shared")),
+    ),
+    Claim(
+        RESULTS,
+        "sampled within {:.1f} of greedy; {:d} of AgileRL's {:d} policies never move (the action-0 team's "
+        "return on every episode), none of ours; no run clearly above the nearest-landmark team ({:.1f}) at "
+        "300,000",
+        lambda r: (
+            _sampled_gap(r),
+            *_never_moving(r),
+            _unbeaten_nearest(r)[0],
+        ),
     ),
     Claim(
         RESULTS,
@@ -1608,14 +1704,12 @@ CLAIMS = [
     ),
     Claim(
         MPE_PAGE,
-        "spread return is {:.1f} (median of {:d} seeds; one seed at {:.1f}) against ours {:.1f} (spread "
-        "{:.1f} to {:.1f})",
+        "ours {:.1f} ± {:.1f} against {:.1f} ± {:.1f} at each library's own settings, {:.1f} ± {:.1f} "
+        "against {:.1f} ± {:.1f} at one shared setting; {:d} of AgileRL's {:d} policies never move",
         lambda r: (
-            np.median(r.agilerl("agilerl")),
-            len(r.agilerl("agilerl")),
-            min(r.agilerl("agilerl")),
-            np.median(r.agilerl("ours")),
-            *_range(r.agilerl("ours"))[::-1],
+            *_like_for_like(r, "own")[:4],
+            *_like_for_like(r, "shared")[:4],
+            *_never_moving(r),
         ),
     ),
     Claim(
@@ -1879,17 +1973,6 @@ CLAIMS = [
             r.json("faults/kills_50.json")["no_usable_checkpoint"] == 0
             and r.json("faults/kills_50.json")["bit_identical"],
             "every kill leaving a usable checkpoint and bit-identical final weights",
-        ),
-    ),
-    # The like-for-like AgileRL comparison's runs so far (benchmarks/results/speed/spread/).
-    Claim(
-        README,
-        "our side's {:d} runs are in (`benchmarks/results/speed/spread/ours_*_seed*.json`), {:d} of "
-        "AgileRL's {:d}",
-        lambda r: (
-            r.like_for_like_runs("ours"),
-            r.like_for_like_runs("agilerl"),
-            r.like_for_like_runs("ours"),
         ),
     ),
     # The levers pilot's update-rate runs (benchmarks/results/comm_levers/results.md).
