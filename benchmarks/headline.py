@@ -790,6 +790,25 @@ def _decisive_within(r: Results) -> Numbers:
     return (max(abs(d) for d, _ in margins), *_range(e for _, e in margins))
 
 
+#: The decisive-state experiment's configurations.
+DECISIVE_STATE = ["partial-b20-actor-state", "partial-b20-rmaddpg-gru-state", "partial-b20-rmaddpg-gru"]
+
+
+def _below_straight(r: Results, config: str) -> Numbers:
+    """On how many seeds a configuration is below walking straight, of how many."""
+    per_seed = r.vs_straight(config)
+    return int((per_seed < 0).sum()), len(per_seed)
+
+
+def _state_twin(r: Results, config: str, twin: str) -> Numbers:
+    """A state-critic configuration's greedy return less its observation-critic twin's on the seeds both
+    ran, ± the standard error of that difference over those seeds (the decisive-state experiment)."""
+    state = {run["run"]["seed"]: run["greedy_return"] for run in r.paper(DECISIVE, config)}
+    observation = {run["run"]["seed"]: run["greedy_return"] for run in r.paper(DECISIVE, twin)}
+    seeds = sorted(state.keys() & observation.keys())
+    return mean_se([state[seed] - observation[seed] for seed in seeds])
+
+
 def _vs_maddpg(r: Results, config: str, peer: str = "partial-b20-maddpg") -> Numbers:
     return versus(r.greedy(config), r.greedy(peer))
 
@@ -1396,14 +1415,28 @@ CLAIMS = [
     ),
     Claim(
         RESULTS,
-        "seed 0 of 4, 1,000 paired episodes): {:.1f}, {:+.1f} ± {:.1f} per episode vs walking straight",
+        "under partial observation (seeds 0-{:d} of 4)** (decisive settings: authors' reward, partial "
+        "observation, 20 messages, 6,400 episodes, {:,} paired episodes; mean ± s.e. over seeds): the "
+        "recurrent actor with a state MLP critic {:.1f} ± {:.1f}, {:+.1f} ± {:.1f} vs walking straight "
+        "(below it on {:d} seeds of {:d}), state - observation critic {:+.1f} ± {:.1f} on the same seeds; "
+        "GRU R-MADDPG with a state critic {:.1f} ± {:.1f}, {:+.1f} ± {:.1f} vs straight ({:d} of {:d} "
+        "below), against its observation-critic control {:.1f} ± {:.1f} ({:+.1f} ± {:.1f})",
         lambda r: (
             only_if(
-                r.greedy("partial-b20-rmaddpg-gru-state").mean(),
-                len(r.greedy("partial-b20-rmaddpg-gru-state")) == 1,
-                "one seed of the GRU state critic, as the row says",
+                len(r.greedy("partial-b20-actor-state")) - 1,
+                len({len(r.greedy(c)) for c in DECISIVE_STATE}) == 1,
+                "as many seeds of every decisive-state configuration",
             ),
-            *r.vs_straight_episodes("partial-b20-rmaddpg-gru-state"),
+            len(r.paper_reference("straight")),
+            *mean_se(r.greedy("partial-b20-actor-state")),
+            *mean_se(r.vs_straight("partial-b20-actor-state")),
+            *_below_straight(r, "partial-b20-actor-state"),
+            *_state_twin(r, "partial-b20-actor-state", "partial-b20-actor"),
+            *mean_se(r.greedy("partial-b20-rmaddpg-gru-state")),
+            *mean_se(r.vs_straight("partial-b20-rmaddpg-gru-state")),
+            *_below_straight(r, "partial-b20-rmaddpg-gru-state"),
+            *mean_se(r.greedy("partial-b20-rmaddpg-gru")),
+            *_state_twin(r, "partial-b20-rmaddpg-gru-state", "partial-b20-rmaddpg-gru"),
         ),
     ),
     Claim(
