@@ -115,10 +115,15 @@ def _like_for_like(r: "Results", settings: str) -> Numbers:
     return (*mean_se(ours), *mean_se(theirs), *versus(ours, theirs))
 
 
+def _spread_comparison(r: "Results") -> dict[str, Any]:
+    """The like-for-like spread comparison as ``python -m benchmarks.speed spread`` reports it."""
+    return r.json("speed/spread.json")["comparison"]
+
+
 def _collapsed(r: "Results", side: str, settings: str) -> dict[str, list[int]]:
     """Reference team -> the seeds of ``side`` at ``settings`` whose greedy policy scores exactly that team's
     return on every fixed episode (the spread report's ``at_reference``)."""
-    return r.json("speed/spread.json")["comparison"]["sides"][f"{side}/{settings}"]["at_reference"]
+    return _spread_comparison(r)["sides"][f"{side}/{settings}"]["at_reference"]
 
 
 def _never_moving(r: "Results") -> Numbers:
@@ -147,7 +152,7 @@ def _sampled_gap(r: "Results") -> float:
 
 def _spread_reference(r: "Results", team: str) -> Numbers:
     """A reference team's mean ± s.e. over the spread comparison's episodes."""
-    entry = r.json("speed/spread.json")["comparison"]["references"][team]
+    entry = _spread_comparison(r)["references"][team]
     return entry["mean"], entry["se"]
 
 
@@ -458,10 +463,8 @@ class Results:
 
     def like_for_like(self, runner: str, settings: str, mode: str) -> np.ndarray:
         """Per seed, the like-for-like comparison's mean team return of ``runner`` at ``settings`` (``own`` or
-        ``shared``) evaluated in ``mode`` (``greedy`` or ``sampled``), in seed order."""
-        paths = (self.results / "speed" / "spread").glob(f"{runner}_{settings}_seed*.json")
-        records = sorted((self.json(f"speed/spread/{path.name}") for path in paths), key=lambda r: r["seed"])
-        return np.array([record[f"{mode}_return"] for record in records])
+        ``shared``) evaluated in ``mode`` (``greedy`` or ``sampled``), in seed order (the spread report)."""
+        return np.array(_spread_comparison(self)["cells"][f"{settings}/{mode}"][runner]["per_seed"])
 
     # The paper reproduction (authors' reward, unless a method says otherwise).
 
