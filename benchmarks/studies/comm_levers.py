@@ -51,34 +51,32 @@ N_ENVS = 16
 BASE_KWARGS: dict[str, Any] = MADDPG_KWARGS
 #: RecurrentMATD3 reduced to R-MADDPG (one critic, no delay, no smoothing), for the levers only it has.
 AS_MADDPG: dict[str, Any] = {"policy_delay": 1, "target_policy_noise": 0.0}
+#: EPyMARL's hard target updates every 200 episodes: 50 updates here (16 per 64 episodes).
+HARD_TARGETS: dict[str, Any] = {"tau": 1.0, "target_update_interval": 50}
+#: 3-step targets (the word acts one step after it is said), on RecurrentMATD3 reduced to R-MADDPG.
+NSTEP_3: dict[str, Any] = {"n_steps": 3, **AS_MADDPG}
+#: The field study's setting at EPyMARL's update-to-data ratio (0.04 updates per step), its target copies
+#: still every 5,000 steps (200 updates here): the zoo's speaker-listener entry.
+UTD_4X_HARD_TARGETS: dict[str, Any] = {"gradient_steps": 64, "tau": 1.0, "target_update_interval": 200}
 #: lever -> R-MADDPG's keyword arguments over :data:`BASE_KWARGS`; with ``n_steps`` it runs as
 #: RecurrentMATD3 reduced to R-MADDPG.
 LEVERS: dict[str, dict[str, Any]] = {
     "base": {},
     "lr-0.01": {"learning_rate": 0.01},  # the MADDPG paper's MPE rate
     "entropy-0.05": {"actor_entropy": 0.05},
-    # EPyMARL's hard target updates every 200 episodes: 50 updates here (16 per 64 episodes)
-    "hard-targets": {"tau": 1.0, "target_update_interval": 50},
+    "hard-targets": HARD_TARGETS,
     # the two levers that brought communication forward on their own (seed 0), together
-    "lr-0.01+hard-targets": {"learning_rate": 0.01, "tau": 1.0, "target_update_interval": 50},
-    "nstep-3": {"n_steps": 3, **AS_MADDPG},  # the word acts one step after it is said
+    "lr-0.01+hard-targets": {"learning_rate": 0.01, **HARD_TARGETS},
+    "nstep-3": NSTEP_3,
     # the field study's setting (hard targets) with the lever that passed the midpoint soonest (seed 0)
-    "nstep-3+hard-targets": {"n_steps": 3, **AS_MADDPG, "tau": 1.0, "target_update_interval": 50},
+    "nstep-3+hard-targets": {**NSTEP_3, **HARD_TARGETS},
     "gumbel-2": {"policy_kwargs": {"gumbel_temperature": 2.0}},
     "utd-4x": {"gradient_steps": 64},
-    # the field study's setting at EPyMARL's update-to-data ratio (0.04 updates per step), its target copies
-    # still every 5,000 steps (200 updates here)
-    "utd-4x+hard-targets": {"gradient_steps": 64, "tau": 1.0, "target_update_interval": 200},
-    # the zoo's entry (the line above) with 3-step targets: past the midpoint by 200,000 steps, its listener
-    # still steers short of the talking team's (benchmarks.studies.field split), and n-step targets carry
-    # each step's reward back faster
-    "utd-4x+hard-targets+nstep-3": {
-        "gradient_steps": 64,
-        "tau": 1.0,
-        "target_update_interval": 200,
-        "n_steps": 3,
-        **AS_MADDPG,
-    },
+    "utd-4x+hard-targets": UTD_4X_HARD_TARGETS,
+    # the zoo's entry with 3-step targets: past the midpoint by 200,000 steps, its listener still steers
+    # short of the talking team's (benchmarks.studies.field split), and n-step targets carry each step's
+    # reward back faster
+    "utd-4x+hard-targets+nstep-3": {**UTD_4X_HARD_TARGETS, **NSTEP_3},
     "batch-128": {"batch_size": 128},
     "tau-0.05": {"tau": 0.05},
     "actor-reg-0.1": {"actor_regularization": 0.1},

@@ -48,7 +48,7 @@ from benchmarks.harness.cli import Study
 from benchmarks.harness.curves import Curves, learn_until, save_curves
 from benchmarks.harness.evaluation import EVAL_SEED_OFFSET, mean_and_error, over_seeds
 from benchmarks.harness.runner import Run, save_run, write_json
-from benchmarks.studies.comm_levers import AS_MADDPG, BASE_KWARGS, LEVERS, comm_point, mutual_information
+from benchmarks.studies.comm_levers import BASE_KWARGS, LEVERS, NSTEP_3, comm_point, mutual_information
 from benchmarks.studies.mpe import (
     TASKS,
     make_env,
@@ -100,7 +100,7 @@ LEARNERS: dict[str, tuple[str, str, type[RecurrentMATD3], str, dict[str, Any]]] 
 #: Learners' keyword arguments over :data:`FIELD_KWARGS`: 3-step targets, since a word acts one step after
 #: it is said; EPyMARL's update-to-data ratio (four times the updates, target copies still every 5,000 steps).
 LEARNER_KWARGS: dict[str, dict[str, Any]] = {
-    **{name: {"n_steps": 3, **AS_MADDPG} for name in ("rmaddpg-nstep3", "rmaddpg-team-nstep3")},
+    **dict.fromkeys(("rmaddpg-nstep3", "rmaddpg-team-nstep3"), NSTEP_3),
     "rmaddpg-utd4": LEVERS["utd-4x+hard-targets"],
 }
 #: Learners whose agents are all trained on the team's reward (:class:`~sb3_rmaddpg.envs.rewards.TeamReward`:
